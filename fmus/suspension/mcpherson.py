@@ -1,0 +1,280 @@
+"""The McPherson front suspension as a multibody model: 8 moving bodies,
+48 generalized coordinates (seed paper, sections 2.2-2.3, Figures 1-2).
+
+Topology (per side ``L``/``R`` unless shared):
+
+=================  ==========================================================
+body               knuckle (wheel + tire + spindle + upright + strut tube),
+                   lower_arm, tie_rod (per side); rack, subframe (shared)
+joints             lower ball joint: spherical (lower_arm - knuckle);
+                   outer tie rod: spherical (tie_rod - knuckle);
+                   inner tie rod: universal (tie_rod - rack), which also
+                   stops tie-rod spin; rack: translational along y on the
+                   subframe (``fixed`` in the SPMD rig: steering held)
+elements           A bush, G bush (subframe - lower_arm); strut top mount
+                   bushing (body - knuckle, radial and conical);
+                   coil spring + damper along the strut line with preload;
+                   4 subframe mounts (body - subframe);
+                   tire contact springs (ground - contact patch, standing)
+=================  ==========================================================
+
+The vehicle body is ground (the paper's modal test holds the body fixed).
+Coordinates: 48; constraints: 2 x (3 + 3 + 4) + 5 = 25; independent: 23.
+
+Conditions: ``standing`` (tire contact springs, the paper's modal test),
+``rolling`` (no contact springs: the tire FMU supplies wheel forces),
+``spmd`` (no contact springs, rack locked, as on a K&C rig).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .multibody import (AxialSpring, Body, Bushing, ContactSpring, Fixed,
+                        Model, MultibodyError, Spherical, Translational,
+                        Universal)
+from .vehicle import VehicleError, default_vehicle, get
+
+__all__ = ["SIDES", "CONDITIONS", "Suspension", "build_suspension", "mirror"]
+
+SIDES = ("left", "right")
+CONDITIONS = ("standing", "rolling", "spmd")
+_SIGN = {"left": 1.0, "right": -1.0}
+_KNUCKLE_PARTS = ("spindle", "upright", "strut", "wheel", "tire")
+
+
+def mirror(p, side):
+    """Left-side point mirrored to ``side`` (y -> -y on the right)."""
+    p = np.asarray(p, dtype=float).copy()
+    p[1] *= _SIGN[side]
+    return p
+
+
+def _composite(parts, side):
+    """Mass [kg], cm [m] and inertia [kg m^2] of rigidly joined parts."""
+    m = sum(p["mass_kg"] for p in parts)
+    cm = sum(p["mass_kg"] * mirror(p["cm_m"], side) for p in parts) / m
+    J = np.zeros((3, 3))
+    for p in parts:
+        d = mirror(p["cm_m"], side) - cm
+        J += np.diag(p["inertia_kgm2"]) + p["mass_kg"] * (d @ d * np.eye(3) - np.outer(d, d))
+    return m, cm, J
+
+
+def _frame(e3, hint):
+    """Right-handed frame (columns) with third axis ``e3``, first axis
+    perpendicular to ``hint`` and ``e3``."""
+    e3 = e3 / np.linalg.norm(e3)
+    e1 = np.cross(hint, e3)
+    e1 /= np.linalg.norm(e1)
+    return np.column_stack([e1, np.cross(e3, e1), e3])
+
+
+@dataclass
+class SideInfo:
+    knuckle: int
+    lower_arm: int
+    tie_rod: int
+    wheel_centre: object
+    contact_patch: object
+    ball_joint: object
+    top_mount: object
+    tie_rod_outer_joint: str
+    tie_rod_axis: np.ndarray
+
+
+class Suspension:
+    """The assembled McPherson model with its named points.
+
+    Attributes
+    ----------
+    model : fmus.suspension.multibody.Model
+    vehicle : dict
+        The data set it was built from.
+    condition : str
+        ``standing``, ``rolling`` or ``spmd``.
+    sides : dict
+        ``left``/``right`` -> :class:`SideInfo`.
+    rack, subframe : int
+        Body indices.
+    """
+
+    def __init__(self, vehicle, condition):
+        self.vehicle, self.condition = vehicle, condition
+        self.model = Model()
+        self.sides = {}
+        self._build()
+
+    def _build(self):
+        v, mdl = self.vehicle, self.model
+        hp = {k[:-2]: np.asarray(x, float) for k, x in v["hardpoints"].items()}
+        eta_w = 1.0 / (2.0 * math.pi * v["damping"]["reference_frequency_hz"])
+
+        def bush(name, key, mi, mj, frame):
+            b = v["bushings"][key]
+            K = np.concatenate([b["translational_N_per_m"], b["rotational_Nm_per_rad"]])
+            return Bushing(name, mi, mj, K, b["loss_factor"] * eta_w * K, frame)
+
+        for side in SIDES:
+            P = {k: mirror(x, side) for k, x in hp.items()}
+            m, cm, J = _composite([v["parts"][p] for p in _KNUCKLE_PARTS], side)
+            mdl.add_body(Body(f"knuckle_{side}", m, J, cm))
+            for part in ("lower_arm", "tie_rod"):
+                p = v["parts"][part]
+                mdl.add_body(Body(f"{part}_{side}", p["mass_kg"], np.diag(p["inertia_kgm2"]),
+                                  mirror(p["cm_m"], side)))
+        for part in ("rack", "subframe"):
+            p = v["parts"][part]
+            if abs(p["cm_m"][1]) > 1e-9:
+                raise VehicleError(f"parts.{part}.cm_m y = {p['cm_m'][1]!r}: a shared body "
+                                   "must lie on the mid-plane (allowed y = 0)")
+            mdl.add_body(Body(part, p["mass_kg"], np.diag(p["inertia_kgm2"]), p["cm_m"]))
+
+        t = v["tire"]
+        r_loaded = t["unloaded_radius_m"] - t["wheel_load_N"] / t["vertical_stiffness_N_per_m"]
+        if r_loaded <= 0:
+            raise VehicleError("tire.wheel_load_N / tire.vertical_stiffness_N_per_m exceeds "
+                               "tire.unloaded_radius_m: the loaded radius would be <= 0")
+        for side in SIDES:
+            P = {k: mirror(x, side) for k, x in hp.items()}
+            kn, la, tr = f"knuckle_{side}", f"lower_arm_{side}", f"tie_rod_{side}"
+            mk = mdl.marker
+            mdl.add_joint(Spherical(f"ball_joint_{side}", mk(la, P["lower_ball_joint"]),
+                                    mk(kn, P["lower_ball_joint"])))
+            mdl.add_joint(Spherical(f"tie_rod_outer_{side}", mk(tr, P["tie_rod_outer"]),
+                                    mk(kn, P["tie_rod_outer"])))
+            u = P["tie_rod_outer"] - P["tie_rod_inner"]
+            u /= np.linalg.norm(u)
+            z = np.array([0.0, 0.0, 1.0])
+            a_rack = z - (z @ u) * u
+            a_rack /= np.linalg.norm(a_rack)
+            mdl.add_joint(Universal(f"tie_rod_inner_{side}", mk(tr, P["tie_rod_inner"]),
+                                    mk("rack", P["tie_rod_inner"]), np.cross(u, a_rack), a_rack))
+            ag = P["lower_arm_rear_bush"] - P["lower_arm_front_bush"]
+            e1 = ag / np.linalg.norm(ag)
+            e2 = np.cross(z, e1)
+            e2 /= np.linalg.norm(e2)
+            fa = np.column_stack([e1, e2, np.cross(e1, e2)])  # x axial along A->G
+            mdl.add_element(bush(f"bush_A_{side}", "lower_arm_front",
+                                 mk("subframe", P["lower_arm_front_bush"]),
+                                 mk(la, P["lower_arm_front_bush"]), fa))
+            mdl.add_element(bush(f"bush_G_{side}", "lower_arm_rear",
+                                 mk("subframe", P["lower_arm_rear_bush"]),
+                                 mk(la, P["lower_arm_rear_bush"]), np.eye(3)))
+            strut = P["strut_top_mount"] - P["strut_lower_mount"]
+            mdl.add_element(bush(f"top_mount_{side}", "top_mount",
+                                 mk(None, P["strut_top_mount"]), mk(kn, P["strut_top_mount"]),
+                                 _frame(strut, np.array([0.0, 1.0, 0.0]))))
+            mdl.add_element(AxialSpring(f"strut_spring_{side}", mk(None, P["strut_top_mount"]),
+                                        mk(kn, P["strut_lower_mount"]),
+                                        v["spring"]["rate_N_per_m"],
+                                        v["damper"]["damping_Ns_per_m"],
+                                        preload=-v["spring"]["preload_N"]))
+            for pos in ("front", "rear"):
+                mdl.add_element(bush(f"subframe_{pos}_{side}", f"subframe_{pos}",
+                                     mk(None, P[f"subframe_mount_{pos}"]),
+                                     mk("subframe", P[f"subframe_mount_{pos}"]), np.eye(3)))
+            patch = P["wheel_centre"] - np.array([0.0, 0.0, r_loaded])
+            if self.condition == "standing":
+                mdl.add_element(ContactSpring(
+                    f"tire_contact_{side}", mk(kn, patch),
+                    (t["longitudinal_stiffness_N_per_m"], t["lateral_stiffness_N_per_m"],
+                     t["vertical_stiffness_N_per_m"]),
+                    (0.0, 0.0, t["vertical_damping_Ns_per_m"]),
+                    (0.0, 0.0, t["wheel_load_N"])))
+            self.sides[side] = SideInfo(
+                mdl.index[kn], mdl.index[la], mdl.index[tr], mk(kn, P["wheel_centre"], "wc"),
+                mk(kn, patch, "patch"), mk(kn, P["lower_ball_joint"], "bj"),
+                mk(kn, P["strut_top_mount"], "top"), f"tie_rod_outer_{side}", u)
+        rack_pt = np.asarray(v["parts"]["rack"]["cm_m"], float)
+        if self.condition == "spmd":
+            mdl.add_joint(Fixed("rack_lock", mdl.marker("rack", rack_pt),
+                                mdl.marker("subframe", rack_pt)))
+        else:
+            mdl.add_joint(Translational("rack_guide", mdl.marker("rack", rack_pt),
+                                        mdl.marker("subframe", rack_pt), [0.0, 1.0, 0.0]))
+        self.rack, self.subframe = mdl.index["rack"], mdl.index["subframe"]
+        mdl.finalize()
+
+    # --------------------------------------------------------------
+    def mirror_operator(self):
+        """S (n, n): generalized coordinates -> their mirror image (y -> -y).
+
+        A mode with ``S q = q`` is symmetric (in phase), ``S q = -q``
+        antisymmetric (out of phase).  Translations map as (x, -y, z),
+        rotation vectors (pseudo-vectors) as (-x, y, -z).
+        """
+        n = self.model.n
+        S = np.zeros((n, n))
+        T = np.diag([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+        pairs = [(self.sides["left"].knuckle, self.sides["right"].knuckle),
+                 (self.sides["left"].lower_arm, self.sides["right"].lower_arm),
+                 (self.sides["left"].tie_rod, self.sides["right"].tie_rod)]
+        for a, b in pairs:
+            S[6 * a:6 * a + 6, 6 * b:6 * b + 6] = T
+            S[6 * b:6 * b + 6, 6 * a:6 * a + 6] = T
+        for c in (self.rack, self.subframe):
+            S[6 * c:6 * c + 6, 6 * c:6 * c + 6] = T
+        return S
+
+    def wheel_angles(self, cfg, side):
+        """Toe (toe-in positive) and camber (top outward positive) [rad] of
+        the wheel at configuration ``cfg``."""
+        s = _SIGN[side]
+        a = cfg.R[self.sides[side].knuckle] @ np.array([0.0, s, 0.0])  # spin axis, outboard
+        lateral = a[1] * s
+        return math.atan2(a[0], lateral), math.atan2(-a[2], math.hypot(lateral, a[0]))
+
+    def steering_axis(self, cfg, side):
+        """Kingpin inclination, caster [rad], scrub radius and caster trail
+        [m] at ``cfg``.  The McPherson steering axis runs from the lower
+        ball joint to the strut top mount; scrub and trail are measured on
+        the ground plane through the contact patch (scrub positive when the
+        axis meets the ground inboard of the patch, trail positive when it
+        meets it ahead of the patch)."""
+        si, s = self.sides[side], _SIGN[side]
+        b, t = cfg.point(si.ball_joint), cfg.point(si.top_mount)
+        u = t - b
+        kpi = math.atan2(-u[1] * s, u[2])
+        caster = math.atan2(-u[0], u[2])
+        patch = cfg.point(si.contact_patch)
+        lam = (patch[2] - b[2]) / u[2]
+        g = b + lam * u
+        return kpi, caster, (patch[1] - g[1]) * s, g[0] - patch[0]
+
+
+def build_suspension(vehicle=None, condition="standing") -> Suspension:
+    """Build the McPherson model from a vehicle data set.
+
+    Parameters
+    ----------
+    vehicle : dict, optional
+        Validated data set (:func:`fmus.suspension.vehicle.load_vehicle`);
+        default: the shipped vehicle.
+    condition : {"standing", "rolling", "spmd"}
+
+    Raises
+    ------
+    VehicleError
+        Invalid data, or a topology that leaves a body unconstrained or
+        has a singular constraint Jacobian (the message names the body).
+    """
+    if condition not in CONDITIONS:
+        raise VehicleError(f"condition {condition!r}: allowed {', '.join(CONDITIONS)}")
+    vehicle = default_vehicle() if vehicle is None else vehicle
+    try:
+        sus = Suspension(vehicle, condition)
+        # Rolling, nothing but the steering column holds the rack: the
+        # steer mechanism is the one zero-stiffness mode allowed.
+        sus.model.check_topology(mechanisms=1 if condition == "rolling" else 0)
+    except MultibodyError as exc:
+        raise VehicleError(f"vehicle model: {exc}") from None
+    return sus
+
+
+def total_mass(vehicle, side="left"):
+    """Knuckle-assembly mass [kg] (helper for reports)."""
+    return _composite([get(vehicle, f"parts.{p}") for p in _KNUCKLE_PARTS], side)[0]

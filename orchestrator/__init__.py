@@ -1,0 +1,1 @@
+"""shimmy-cosim orchestrator: command line and studies on top of the FMUs."""
