@@ -52,7 +52,7 @@ class Field:
 
 CHRONO = "Chrono BMW_E90_MacPhersonStrut (SAE 2007-01-0818)"
 EST = "estimate"
-CAL = "estimate, calibrated to the paper's Table 1 (shimmy calibrate)"
+CAL = "estimate, calibrated to the seed paper Table 1 by `shimmy calibrate`"
 BIG = 1e9
 
 _PARTS = {
@@ -100,7 +100,9 @@ def _schema():
                           "[about x, about y, about z]"),
     }
     for b, (doc, tdoc, rdoc) in bush.items():
-        f += [Field(f"bushings.{b}.translational_N_per_m", "vec3", "N/m", 0.0, BIG, CAL,
+        f += [Field(f"bushings.{b}.translational_N_per_m", "vec3", "N/m", 0.0, BIG,
+                    EST + "; the components in calibrate.DEFAULT_PARAMETERS are calibrated "
+                    "to the seed paper Table 1 by `shimmy calibrate`",
                     doc=f"{doc}; {tdoc}"),
               Field(f"bushings.{b}.rotational_Nm_per_rad", "vec3", "N m/rad", 0.0, BIG, EST,
                     doc=rdoc),

@@ -1,0 +1,153 @@
+"""Eq. 13 state-space of the suspension: ``x = [dv; dv']`` on the
+independent coordinates of coordinate partitioning (Eq. 11-12).
+
+From ``M_D v'' + C_D v' + K_D v = D^T F u`` (Eq. 13)::
+
+    x' = [[0, I], [-M_D^-1 K_D, -M_D^-1 C_D]] x + [[0], [M_D^-1 D^T F]] u
+    y  = C x + D_ff u
+
+Outputs that are positions or velocities (wheel centre, toe, camber, rack)
+have no feedthrough.  Tie-rod axial forces are constraint forces: with
+``r = F u - M D v'' - C D v' - K D v`` the multipliers are
+``lambda = pinv(Phi_q^T) r`` (exact, because ``D^T r = 0`` and
+``range(Phi_q^T) = null(D^T)``), and ``v''`` contains the input, so these
+rows do have feedthrough.  :func:`state_space_matrices` returns plain numpy
+(no python-control) so that FMUs can use it; :func:`to_statespace` wraps it
+in a python-control ``StateSpace`` with named signals.
+
+Signs: ISO 8855 axes; forces in global axes at the wheel centre; rack force
+and displacement positive towards +y (left); toe-in and camber top-outward
+positive on both sides; tie-rod force positive in tension.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .modal import partition
+
+__all__ = ["StateSpaceModel", "state_space_matrices", "to_statespace", "input_names",
+           "output_names"]
+
+_SIGN = {"left": 1.0, "right": -1.0}
+_F = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+
+
+def input_names():
+    """Input signal names: wheel-centre forces [N] / moments [N m] per side,
+    then the rack force [N]."""
+    return [f"{c}_{s}" for s in ("left", "right") for c in _F] + ["F_rack"]
+
+
+def output_names():
+    """Output names: per side wheel-centre displacement [m] and velocity
+    [m/s], toe and camber [rad], toe rate [rad/s]; rack displacement [m] and
+    velocity [m/s]; tie-rod axial forces [N]."""
+    per = ("x", "y", "z", "vx", "vy", "vz", "toe", "camber", "toe_rate")
+    return ([f"{c}_{s}" for s in ("left", "right") for c in per]
+            + ["rack_y", "rack_vy", "tie_rod_force_left", "tie_rod_force_right"])
+
+
+@dataclass
+class StateSpaceModel:
+    """Plain-matrix state space (Eq. 13).
+
+    ``feedthrough`` (n_out, n_in) is the boolean sparsity of ``D``; FMI
+    output dependencies derive from it.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    inputs: list
+    outputs: list
+    states: list
+
+    @property
+    def feedthrough(self):
+        scale = np.abs(self.D).max(initial=0.0)
+        return np.abs(self.D) > 1e-12 * max(scale, 1e-300)
+
+
+def _input_map(sus):
+    """F (n, n_in): inputs -> generalized forces."""
+    mdl = sus.model
+    cols = []
+    for s in ("left", "right"):
+        si = sus.sides[s]
+        B = mdl.marker_jacobian(mdl.ref, si.wheel_centre)
+        R = mdl.rotation_rows(si.knuckle)
+        cols += [B[k] for k in range(3)] + [R[k] for k in range(3)]
+    rack = np.zeros(mdl.n)
+    rack[6 * sus.rack + 1] = 1.0
+    cols.append(rack)
+    return np.column_stack(cols)
+
+
+def state_space_matrices(sus, asm=None) -> StateSpaceModel:
+    """A, B, C, D of Eq. 13 for a built suspension (any condition)."""
+    mdl = sus.model
+    asm = mdl.assemble() if asm is None else asm
+    Dm, v_idx, _ = partition(asm.Phi_q)
+    n, k = Dm.shape
+    MD, CD, KD = Dm.T @ asm.M @ Dm, Dm.T @ asm.C @ Dm, Dm.T @ asm.K @ Dm
+    F = _input_map(sus)
+    nin = F.shape[1]
+    Minv = np.linalg.inv(MD)
+    A = np.block([[np.zeros((k, k)), np.eye(k)], [-Minv @ KD, -Minv @ CD]])
+    B = np.vstack([np.zeros((k, nin)), Minv @ Dm.T @ F])
+    # Position map q = Dm v (state -> full coords), velocity map likewise.
+    Pq = np.hstack([Dm, np.zeros((n, k))])
+    Pv = np.hstack([np.zeros((n, k)), Dm])
+    rows_C, rows_D = [], []
+
+    def out(Cr, Dr=None):
+        rows_C.append(Cr)
+        rows_D.append(np.zeros(nin) if Dr is None else Dr)
+
+    for s in ("left", "right"):
+        si = sus.sides[s]
+        Bw = mdl.marker_jacobian(mdl.ref, si.wheel_centre)
+        for c in range(3):
+            out(Bw[c] @ Pq)
+        for c in range(3):
+            out(Bw[c] @ Pv)
+        rz, rx = 6 * si.knuckle + 5, 6 * si.knuckle + 3
+        out(-_SIGN[s] * Pq[rz])          # toe-in
+        out(-_SIGN[s] * Pq[rx])          # camber, top outward
+        out(-_SIGN[s] * Pv[rz])          # toe rate
+    out(Pq[6 * sus.rack + 1])
+    out(Pv[6 * sus.rack + 1])
+    # Constraint forces: lambda = P (F u - M Dm vdd - C Pv x - K Pq x),
+    # vdd = A[k:] x + B[k:] u.
+    P = np.linalg.pinv(asm.Phi_q.T)
+    Ax, Bu = A[k:], B[k:]
+    lam_x = P @ (-asm.M @ Dm @ Ax - asm.C @ Pv - asm.K @ Pq)
+    lam_u = P @ (F - asm.M @ Dm @ Bu)
+    for s in ("left", "right"):
+        si = sus.sides[s]
+        rows = asm.joint_rows[si.tie_rod_outer_joint]
+        # Spherical(tie_rod, knuckle): the force on the tie rod is -lambda;
+        # tension pulls its outer end outward along u (inner -> outer).
+        u = si.tie_rod_axis
+        out(-u @ lam_x[rows], -u @ lam_u[rows])
+    names = []
+    for j in v_idx:
+        b, c = divmod(int(j), 6)
+        names.append(f"{mdl.bodies[b].name}.{('x', 'y', 'z', 'rx', 'ry', 'rz')[c]}")
+    states = names + [f"d({x})/dt" for x in names]
+    return StateSpaceModel(A, B, np.array(rows_C), np.array(rows_D), input_names(),
+                           output_names(), states)
+
+
+def to_statespace(sus, asm=None):
+    """The Eq. 13 model as a python-control ``StateSpace`` with named
+    inputs, outputs and states."""
+    import control  # imported here: FMUs use state_space_matrices only
+
+    ss = state_space_matrices(sus, asm)
+    return control.ss(ss.A, ss.B, ss.C, ss.D, inputs=ss.inputs, outputs=ss.outputs,
+                      states=ss.states, name="suspension")

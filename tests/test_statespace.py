@@ -1,0 +1,114 @@
+"""Eq. 13 state space against independent truth: the Eq. 4 static solution,
+the modal eigenvalues, rack equilibrium, and its feedthrough structure."""
+
+import numpy as np
+import pytest
+
+from fmus.suspension.mcpherson import build_suspension
+from fmus.suspension.modal import modal_analysis
+from fmus.suspension.statespace import (input_names, output_names, state_space_matrices,
+                                        to_statespace)
+
+
+@pytest.fixture(scope="module")
+def standing():
+    return build_suspension(condition="standing")
+
+
+@pytest.fixture(scope="module")
+def rolling():
+    return build_suspension(condition="rolling")
+
+
+def _dc_gain(ss, u):
+    x = -np.linalg.solve(ss.A, ss.B @ u)
+    return ss.C @ x + ss.D @ u
+
+
+def test_shapes_and_names(rolling):
+    ss = state_space_matrices(rolling)
+    # 48 coordinates - 25 constraints = 23 independent -> 46 states.
+    assert ss.A.shape == (46, 46)
+    assert ss.B.shape == (46, len(input_names())) == (46, 13)
+    assert ss.C.shape == (len(output_names()), 46)
+    sys = to_statespace(rolling)
+    assert sys.input_labels[:4] == ["Fx_left", "Fy_left", "Fz_left", "Mx_left"]
+    assert "toe_left" in sys.output_labels and "tie_rod_force_right" in sys.output_labels
+    assert sys.nstates == 46
+
+
+def test_static_gain_equals_eq4_solution(standing):
+    """DC gain of the state space = Eq. 4 solved on the full 48 coordinates
+    (a different linear system: bordered KKT matrix, no partitioning)."""
+    ss = state_space_matrices(standing)
+    mdl = standing.model
+    asm = mdl.assemble()
+    for k, name in enumerate(input_names()[:12]):
+        u = np.zeros(13)
+        u[k] = 1000.0
+        y = _dc_gain(ss, u)
+        side = "left" if name.endswith("left") else "right"
+        si = standing.sides[side]
+        comp = k % 6
+        f = (mdl.marker_jacobian(mdl.ref, si.wheel_centre)[comp] if comp < 3
+             else mdl.rotation_rows(si.knuckle)[comp - 3]) * 1000.0
+        dq, _ = mdl.solve_static(f, asm=asm)
+        for s in ("left", "right"):
+            w = mdl.marker_jacobian(mdl.ref, standing.sides[s].wheel_centre) @ dq
+            i = output_names().index(f"x_{s}")
+            # Both are direct solves of well-conditioned systems: agreement
+            # to 1e-8 of the largest displacement is round-off, not luck.
+            np.testing.assert_allclose(y[i:i + 3], w, rtol=0, atol=1e-8 * np.abs(dq).max())
+
+
+def test_modal_eigenvalues_match(standing):
+    """Undamped A eigenvalues = +-i w of the null-space modal solution."""
+    ss = state_space_matrices(standing)
+    k = ss.A.shape[0] // 2
+    A0 = ss.A.copy()
+    A0[k:, k:] = 0.0  # drop damping
+    w = np.sort(np.abs(np.linalg.eigvals(A0)))[::2] / (2 * np.pi)
+    f = np.sort(modal_analysis(standing, method="nullspace", damped=False).frequencies)
+    np.testing.assert_allclose(w, f, rtol=1e-7)  # eig of a 46x46 non-symmetric matrix
+
+
+def test_feedthrough_structure(rolling):
+    """Positions and velocities have no feedthrough; constraint forces do."""
+    ss = state_space_matrices(rolling)
+    ft = ss.feedthrough
+    names = output_names()
+    for i, n in enumerate(names):
+        if n.startswith("tie_rod_force"):
+            assert ft[i].any(), n
+        else:
+            assert not ft[i].any(), n
+            assert np.all(ss.D[i] == 0.0)
+
+
+def test_rack_equilibrium_of_tie_rod_forces(rolling):
+    """Static rack force balance along y: F_rack + T_L u_L,y + T_R u_R,y = 0,
+    with T the tie-rod tensions (an equilibrium the solver never imposes
+    directly: the forces come from pinv(Phi_q^T) on the full residual)."""
+    sus = build_suspension(condition="standing")
+    ss = state_space_matrices(sus)
+    u = np.zeros(13)
+    u[-1] = 500.0
+    y = _dc_gain(ss, u)
+    names = output_names()
+    TL, TR = y[names.index("tie_rod_force_left")], y[names.index("tie_rod_force_right")]
+    uy = [sus.sides[s].tie_rod_axis[1] for s in ("left", "right")]
+    # Residual of a balance of O(500 N) forces; 1e-6 N is round-off.
+    assert abs(500.0 + TL * uy[0] + TR * uy[1]) < 1e-6
+
+
+def test_mirror_symmetric_response(standing):
+    """A left Fx gives the mirror image of a right Fx (ISO 8855 y -> -y)."""
+    ss = state_space_matrices(standing)
+    names = output_names()
+    uL, uR = np.zeros(13), np.zeros(13)
+    uL[0] = uR[6] = 1000.0
+    yL, yR = _dc_gain(ss, uL), _dc_gain(ss, uR)
+    for q, sign in (("x", 1), ("y", -1), ("z", 1), ("toe", 1), ("camber", 1)):
+        a = yL[names.index(f"{q}_left")]
+        b = yR[names.index(f"{q}_right")]
+        assert a == pytest.approx(sign * b, rel=1e-9, abs=1e-15)
