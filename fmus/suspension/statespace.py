@@ -29,25 +29,53 @@ import numpy as np
 from .modal import partition
 
 __all__ = ["StateSpaceModel", "state_space_matrices", "to_statespace", "input_names",
-           "output_names"]
+           "output_names", "INPUTS", "OUTPUTS"]
 
 _SIGN = {"left": 1.0, "right": -1.0}
-_F = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+
+
+def _signals():
+    ins, outs = [], []
+    axis = {"x": "longitudinal", "y": "lateral", "z": "vertical"}
+    for s in ("left", "right"):
+        for c in "xyz":
+            ins.append((f"F{c}_{s}", "N", f"{axis[c].capitalize()} force on the {s} wheel "
+                        "centre (global axes)"))
+        for c in "xyz":
+            ins.append((f"M{c}_{s}", "N.m", f"Moment about {c} on the {s} wheel carrier"))
+    ins.append(("F_rack", "N", "Axial force on the rack, positive towards +y (left)"))
+    for s in ("left", "right"):
+        for c in "xyz":
+            outs.append((f"{c}_{s}", "m", f"{axis[c].capitalize()} displacement of the {s} "
+                         "wheel centre"))
+        for c in "xyz":
+            outs.append((f"v{c}_{s}", "m/s", f"{axis[c].capitalize()} velocity of the {s} "
+                         "wheel centre"))
+        outs += [(f"toe_{s}", "rad", f"Toe angle of the {s} wheel, toe-in positive"),
+                 (f"camber_{s}", "rad", f"Camber angle of the {s} wheel, top outward positive"),
+                 (f"toe_rate_{s}", "rad/s", f"Toe rate of the {s} wheel")]
+    outs += [("rack_y", "m", "Rack displacement, positive towards +y (left)"),
+             ("rack_vy", "m/s", "Rack velocity, positive towards +y (left)"),
+             ("tie_rod_force_left", "N", "Axial force of the left tie rod, tension positive"),
+             ("tie_rod_force_right", "N", "Axial force of the right tie rod, tension positive")]
+    return tuple(ins), tuple(outs)
+
+
+#: (name, FMI unit, description) of every input and output, declared once.
+INPUTS, OUTPUTS = _signals()
 
 
 def input_names():
     """Input signal names: wheel-centre forces [N] / moments [N m] per side,
     then the rack force [N]."""
-    return [f"{c}_{s}" for s in ("left", "right") for c in _F] + ["F_rack"]
+    return [n for n, _, _ in INPUTS]
 
 
 def output_names():
     """Output names: per side wheel-centre displacement [m] and velocity
     [m/s], toe and camber [rad], toe rate [rad/s]; rack displacement [m] and
     velocity [m/s]; tie-rod axial forces [N]."""
-    per = ("x", "y", "z", "vx", "vy", "vz", "toe", "camber", "toe_rate")
-    return ([f"{c}_{s}" for s in ("left", "right") for c in per]
-            + ["rack_y", "rack_vy", "tie_rod_force_left", "tie_rod_force_right"])
+    return [n for n, _, _ in OUTPUTS]
 
 
 @dataclass

@@ -1,0 +1,233 @@
+"""Build an FMU with pythonfmu, then complete its modelDescription.xml.
+
+Steps for FMU ``X`` whose code is ``fmus/<x>/`` (physics + ``fmu.py``):
+
+1. Stage ``shimmy_fmu_<x>/`` = this framework + ``fmus/<x>`` under a package
+   name unique to the FMU, so two FMUs in one process never shadow each
+   other's modules and an installed copy of this project is never used.
+2. ``pythonfmu`` ``FmuBuilder.build_FMU`` with state handling and
+   serialization switched on.
+3. Rewrite ``modelDescription.xml`` from the variable table: units
+   (``UnitDefinitions``, a unit on every Real), descriptions, ranges,
+   ``ModelStructure/Outputs`` with the real ``dependencies`` and
+   ``InitialUnknowns``.
+4. Replace the binary with the native loader (:mod:`.native`), which makes
+   the FMU load in hosts that have no Python in the process.
+
+pythonfmu leaves out units, dependencies and InitialUnknowns, which is why
+``fmpy validate`` flags plain pythonfmu FMUs (pythonfmu issue 193).
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import shutil
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.dom.minidom import parseString
+from xml.etree import ElementTree as ET
+
+from .variables import UNITS
+
+__all__ = ["FmuSpec", "SPECS", "build_fmu", "build_all", "BuildError", "model_description_xml"]
+
+FMUS_DIR = Path(__file__).resolve().parent.parent
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built (the message says which and why)."""
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """What to build: ``fmus/<folder>/fmu.py`` defines class ``model``."""
+
+    model: str
+    folder: str
+
+    @property
+    def package(self):
+        return f"shimmy_fmu_{self.folder}"
+
+    def slave_class(self):
+        mod = importlib.import_module(f"fmus.{self.folder}.fmu")
+        return getattr(mod, self.model)
+
+
+SPECS = {s.model: s for s in (FmuSpec("Suspension", "suspension"), FmuSpec("Tire", "tire"),
+                              FmuSpec("Road", "road"), FmuSpec("Steering", "steering"))}
+
+_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests", "*.md", "*.png")
+
+
+def _stage(spec, root: Path):
+    pkg = root / spec.package
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(
+        f'"""{spec.model} FMU code shipped by shimmy-cosim (unique package name)."""\n')
+    shutil.copytree(FMUS_DIR / "framework", pkg / "framework", ignore=shutil.ignore_patterns(
+        "__pycache__", "*.pyc", "build.py", "native_build.py"))
+    shutil.copytree(FMUS_DIR / spec.folder, pkg / spec.folder, ignore=_IGNORE)
+    script = root / f"{spec.package}_slave.py"
+    script.write_text(
+        f'"""pythonfmu entry script of the {spec.model} FMU."""\n'
+        f"from {spec.package}.{spec.folder}.fmu import {spec.model}\n\n"
+        f'__all__ = ["{spec.model}"]\n')
+    return script, pkg
+
+
+def _fmt_start(var):
+    if var.kind == "Boolean":
+        return "true" if var.start else "false"
+    if var.kind == "String":
+        return str(var.start)
+    if var.kind == "Integer":
+        return str(int(var.start))
+    return repr(float(var.start))
+
+
+def model_description_xml(old_xml: bytes, variables, dependencies) -> bytes:
+    """Complete pythonfmu's modelDescription from the variable table.
+
+    ``dependencies``: output name -> list of input names (direct feedthrough).
+    """
+    old = ET.fromstring(old_xml)
+    root = ET.Element("fmiModelDescription", dict(old.attrib))
+    cs = old.find("CoSimulation")
+    if cs is not None:  # schema order: CoSimulation, UnitDefinitions, ...
+        root.append(cs)
+    units_used = sorted({v.unit for v in variables if v.kind == "Real"})
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for u in units_used:
+        factor, offset, base = UNITS[u]
+        el = ET.SubElement(ud, "Unit", name=u)
+        attrs = {k: str(e) for k, e in base.items()}
+        if factor != 1.0:
+            attrs["factor"] = repr(factor)
+        if offset != 0.0:
+            attrs["offset"] = repr(offset)
+        ET.SubElement(el, "BaseUnit", attrs)
+    for tag in ("LogCategories", "DefaultExperiment"):
+        node = old.find(tag)
+        if node is not None:
+            root.append(node)
+    mv = ET.SubElement(root, "ModelVariables")
+    index = {}
+    for i, v in enumerate(variables):
+        index[v.name] = i + 1
+        attrs = {"name": v.name, "valueReference": str(i), "description": v.description,
+                 "causality": v.causality, "variability": v.fmi_variability}
+        if v.causality in ("parameter", "input"):
+            pass  # initial defaults to exact (parameter) / none (input)
+        elif v.causality == "output":
+            attrs["initial"] = "calculated"
+        else:
+            attrs["initial"] = "exact"
+        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        t = {}
+        if v.causality != "output":
+            t["start"] = _fmt_start(v)
+        if v.kind == "Real":
+            t = {"unit": v.unit, **t}
+        if v.kind in ("Real", "Integer"):
+            import math
+            if math.isfinite(v.min):
+                t["min"] = repr(float(v.min)) if v.kind == "Real" else str(int(v.min))
+            if math.isfinite(v.max):
+                t["max"] = repr(float(v.max)) if v.kind == "Real" else str(int(v.max))
+        ET.SubElement(sv, v.kind, t)
+    ms = ET.SubElement(root, "ModelStructure")
+    outs = [v for v in variables if v.causality == "output"]
+    if outs:
+        on = ET.SubElement(ms, "Outputs")
+        for v in outs:
+            deps = dependencies.get(v.name, [])
+            for d in deps:
+                if d not in index:
+                    raise BuildError(f"output {v.name}: dependency {d!r} is not a variable")
+            ET.SubElement(on, "Unknown", index=str(index[v.name]),
+                          dependencies=" ".join(str(index[d]) for d in deps))
+        iu = ET.SubElement(ms, "InitialUnknowns")
+        for v in outs:
+            # No dependencies attribute: may depend on every known (safe).
+            ET.SubElement(iu, "Unknown", index=str(index[v.name]))
+    return parseString(ET.tostring(root, "utf-8")).toprettyxml(indent="  ", encoding="UTF-8")
+
+
+def _rewrite_zip(path: Path, replace: dict, add: dict, remove=()):
+    tmp = path.with_suffix(".tmp")
+    with zipfile.ZipFile(path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename in remove:
+                continue
+            data = replace.get(item.filename, None)
+            zout.writestr(item.filename, zin.read(item.filename) if data is None else data)
+        for name, data in add.items():
+            zout.writestr(name, data)
+    os.replace(tmp, path)
+
+
+def build_fmu(model: str, out_dir, native_loader=True) -> Path:
+    """Build ``<out_dir>/<model>.fmu``; returns its path.
+
+    Raises
+    ------
+    BuildError
+        Unknown model, pythonfmu failure, or no C compiler for the loader.
+    """
+    if model not in SPECS:
+        raise BuildError(f"unknown FMU {model!r}: allowed {', '.join(SPECS)}")
+    spec = SPECS[model]
+    from pythonfmu.builder import FmuBuilder
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cls = spec.slave_class()
+    inst = cls(instance_name="build")
+    inst._do_setup({n: inst.values[n] for n in inst.parameters})
+    deps = inst.output_dependencies()
+    with tempfile.TemporaryDirectory(prefix=f"shimmy_build_{spec.folder}_") as td:
+        td = Path(td)
+        stage = td / "stage"
+        stage.mkdir()
+        script, pkg = _stage(spec, stage)
+        raw = td / f"{model}.fmu"
+        try:
+            FmuBuilder.build_FMU(script, dest=raw, project_files=[pkg],
+                                 needsExecutionTool="false", canGetAndSetFMUstate="true",
+                                 canSerializeFMUstate="true")
+        except Exception as exc:  # noqa: BLE001 - report which FMU failed
+            raise BuildError(f"pythonfmu could not build {model}: {exc}") from exc
+        finally:
+            sys.path[:] = [p for p in sys.path if not p.startswith(str(stage))]
+            for name in [m for m in sys.modules if m.startswith(spec.package)
+                         or m == script.stem]:
+                del sys.modules[name]
+        with zipfile.ZipFile(raw) as z:
+            md = z.read("modelDescription.xml")
+        replace = {"modelDescription.xml": model_description_xml(md, cls.VARIABLES, deps)}
+        add = {}
+        readme = FMUS_DIR / spec.folder / "README.md"
+        if readme.exists():
+            add["documentation/README.md"] = readme.read_bytes()
+        remove = ()
+        if native_loader:
+            from .native_build import loader_entries
+            rep, extra, remove = loader_entries(raw, model)
+            replace.update(rep)
+            add.update(extra)
+        _rewrite_zip(raw, replace, add, remove)
+        final = out_dir / f"{model}.fmu"
+        tmp = out_dir / f".{model}.fmu.tmp"
+        shutil.copyfile(raw, tmp)
+        os.replace(tmp, final)
+    return final
+
+
+def build_all(out_dir, models=None, native_loader=True):
+    """Build every FMU (or ``models``) into ``out_dir``; returns the paths."""
+    return [build_fmu(m, out_dir, native_loader) for m in (models or SPECS)]

@@ -1,0 +1,178 @@
+"""Base class of every shimmy FMU slave (pythonfmu ``Fmi2Slave``).
+
+A subclass declares ``VARIABLES`` (a tuple of :class:`Var`) and implements
+
+* ``setup(params)``: build the physics from the parameter values (called at
+  exitInitializationMode, so parameters set by the importer are used);
+* ``compute_outputs()``: outputs from state and current inputs (called after
+  initialization, after every doStep and, for ``FEEDTHROUGH = True``, after
+  every set of an input, as FMI 2.0 requires for direct feedthrough);
+* ``advance(t, h)``: integrate the state over ``[t, t + h]``;
+* ``state_arrays`` (names of internal numpy/float attributes saved with the
+  FMU state) and optionally ``output_dependencies()``.
+
+Values live in ``self.values`` (name -> value); the physics reads them by
+name.  A bad value (NaN, out of range, unknown choice) or a failure in the
+physics makes the FMI call return fmi2Error with a log message naming the
+variable, its value and the allowed range; the host never sees a crash.
+
+Shipped inside every FMU: imports the standard library, numpy and pythonfmu.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+from .variables import FmuInputError, check_table
+
+__all__ = ["TableSlave", "FmuInputError"]
+
+_KIND = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+
+
+class TableSlave(Fmi2Slave):
+    """pythonfmu slave driven by a declarative variable table."""
+
+    VARIABLES: tuple = ()
+    FEEDTHROUGH = False
+    DESCRIPTION = ""
+    author = "shimmy-cosim developers"
+    license = "MIT"
+    version = "0.1.0"
+    state_arrays: tuple = ()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.description = self.DESCRIPTION
+        check_table(self.VARIABLES)
+        self.table = {v.name: v for v in self.VARIABLES}
+        self.values = {v.name: v.start for v in self.VARIABLES}
+        self.inputs = [v.name for v in self.VARIABLES if v.causality == "input"]
+        self.outputs = [v.name for v in self.VARIABLES if v.causality == "output"]
+        self.parameters = [v.name for v in self.VARIABLES if v.causality == "parameter"]
+        self.initialized = False
+        self.failed = None
+        self._setup_params = None
+        for v in self.VARIABLES:
+            self.register_variable(_KIND[v.kind](
+                v.name, causality=getattr(Fmi2Causality, v.causality),
+                variability=getattr(Fmi2Variability, v.fmi_variability),
+                description=v.description,
+                start=v.start if v.causality in ("parameter", "input") else None,
+                getter=(lambda n=v.name: self.values[n]),
+                setter=(lambda x, n=v.name: self._set(n, x))), nested=False)
+
+    # ---------------------------------------------------------- helpers
+    def _set(self, name, value):
+        var = self.table[name]
+        if var.causality == "output":
+            raise FmuInputError(f"{name} is an output and cannot be set")
+        self.values[name] = var.check(value)
+
+    def p(self, name):
+        """Value of a variable by name."""
+        return self.values[name]
+
+    def fail(self, message):
+        """Log ``message`` as an error; the FMI call then returns fmi2Error."""
+        self.log(message, Fmi2Status.error)
+        self.failed = message
+        raise FmuInputError(message)
+
+    def _guard(self, func, *args):
+        try:
+            return func(*args)
+        except FmuInputError as exc:
+            if self.failed != str(exc):
+                self.log(f"{self.instance_name}: {exc}", Fmi2Status.error)
+            raise
+        except Exception as exc:  # noqa: BLE001 - physics failure -> fmi2Error, logged
+            self.log(f"{self.instance_name}: {type(exc).__name__}: {exc}", Fmi2Status.error)
+            raise
+
+    # ------------------------------------------------ FMI entry points
+    def set_real(self, vrs, values):
+        self._guard(super().set_real, vrs, values)
+        if self.FEEDTHROUGH and self.initialized:
+            self._guard(self.compute_outputs)
+
+    def set_integer(self, vrs, values):
+        self._guard(super().set_integer, vrs, values)
+
+    def set_string(self, vrs, values):
+        self._guard(super().set_string, vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._guard(super().set_boolean, vrs, values)
+
+    def exit_initialization_mode(self):
+        def init():
+            for v in self.VARIABLES:  # start values may also be out of range
+                if v.causality != "output":
+                    self.values[v.name] = v.check(self.values[v.name])
+            self._do_setup({n: self.values[n] for n in self.parameters})
+            self.initialized = True
+            self.compute_outputs()
+        self._guard(init)
+
+    def do_step(self, current_time, step_size):
+        def step():
+            if not self.initialized:
+                raise FmuInputError("doStep called before exitInitializationMode")
+            if not (math.isfinite(step_size) and step_size > 0.0):
+                raise FmuInputError(f"step size {step_size!r} must be > 0")
+            self.advance(current_time, step_size)
+            self.compute_outputs()
+            for name in self.outputs:
+                if not math.isfinite(self.values[name]):
+                    raise FmuInputError(
+                        f"output {name} became {self.values[name]!r} at t = "
+                        f"{current_time + step_size!r} s (unstable or invalid inputs)")
+        self._guard(step)
+        return True
+
+    # --------------------------------------------------------- state
+    def _get_fmu_state(self):
+        state = {"values": dict(self.values), "initialized": self.initialized}
+        arrays = {}
+        for name in self.state_arrays:
+            x = getattr(self, name)
+            arrays[name] = x.tolist() if isinstance(x, np.ndarray) else x
+        state["arrays"] = arrays
+        return state
+
+    def _set_fmu_state(self, state):
+        self.values = dict(state["values"])
+        params = {n: self.values[n] for n in self.parameters}
+        if state["initialized"] and params != self._setup_params:
+            # The state was taken with other parameters (or before this
+            # instance was initialized): rebuild the physics first.
+            self._do_setup(params)
+        for name, x in state["arrays"].items():
+            old = getattr(self, name, None)
+            setattr(self, name, np.array(x, dtype=float) if isinstance(old, np.ndarray) else x)
+        self.initialized = state["initialized"]
+
+    def _do_setup(self, params):
+        self.setup(params)
+        self._setup_params = dict(params)
+
+    # ------------------------------------------------ to implement
+    def setup(self, params):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def compute_outputs(self):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def advance(self, t, h):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def output_dependencies(self):
+        """Output name -> list of input names it depends on directly
+        (FMI ModelStructure/Outputs).  Default: no direct feedthrough."""
+        return {name: [] for name in self.outputs}

@@ -1,0 +1,116 @@
+"""Suspension FMU: the Eq. 13 state space of the McPherson model (rolling
+condition), integrated exactly for inputs held over a step.
+
+Discretization (zero-order hold, exact for piecewise-constant inputs)::
+
+    expm([[A, B], [0, 0]] h) = [[Ad, Bd], [0, I]],   x+ = Ad x + Bd u
+
+cached per step size, so the result does not depend on how a master splits
+its steps.  Every numeric value of the vehicle data set is a parameter
+(vectors as ``key[1]``, ``key[2]``, ``key[3]``); the model is rebuilt from
+them at exitInitializationMode.  This slave maps FMI variables to the
+physics modules and nothing more.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import expm
+
+from ..framework.slave import FmuInputError, TableSlave
+from ..framework.variables import Var
+from .mcpherson import build_suspension
+from .statespace import INPUTS, OUTPUTS, state_space_matrices
+from .vehicle import SCHEMA, VehicleError, default_vehicle, get, validate
+
+#: Data-set unit -> FMI unit name.
+FMI_UNIT = {"m": "m", "kg": "kg", "kg m^2": "kg.m2", "N/m": "N/m", "N m/rad": "N.m/rad",
+            "-": "1", "Hz": "Hz", "N s/m": "N.s/m", "N": "N", "N/rad": "N/rad",
+            "m/rev": "m/rev", "N m s/rad": "N.m.s/rad"}
+
+
+def _parameter_vars():
+    default = default_vehicle()
+    out = []
+    for key, f in SCHEMA.items():
+        if f.kind == "str":
+            continue
+        desc = f"{f.doc or key} [{f.unit}] ({f.source})" if f.source else key
+        common = dict(causality="parameter", unit=FMI_UNIT[f.unit], min=f.lo, max=f.hi,
+                      exclusive_min=f.positive)
+        if f.kind == "vec3":
+            for i, x in enumerate(get(default, key)):
+                out.append(Var(f"{key}[{i + 1}]", description=f"{desc}, component {i + 1}",
+                               start=float(x), **common))
+        else:
+            out.append(Var(key, description=desc, start=float(get(default, key)), **common))
+    return tuple(out)
+
+
+VARIABLES = (
+    tuple(Var(n, "input", u, d) for n, u, d in INPUTS)
+    + tuple(Var(n, "output", u, d) for n, u, d in OUTPUTS)
+    + _parameter_vars()
+)
+
+
+class Suspension(TableSlave):
+    """McPherson front suspension, Eq. 13 state space (rolling condition)."""
+
+    VARIABLES = VARIABLES
+    DESCRIPTION = ("McPherson front suspension (48-coordinate linear elasto-kinematic model, "
+                   "Eq. 13 state space, rolling condition) of shimmy-cosim")
+    state_arrays = ("x",)
+
+    def setup(self, params):
+        vehicle = default_vehicle()
+        for key, f in SCHEMA.items():
+            if f.kind == "vec3":
+                node = get(vehicle, key.rsplit(".", 1)[0])
+                node[key.rsplit(".", 1)[1]] = [params[f"{key}[{i}]"] for i in (1, 2, 3)]
+            elif f.kind == "float":
+                node = get(vehicle, key.rsplit(".", 1)[0])
+                node[key.rsplit(".", 1)[1]] = params[key]
+        try:
+            validate(vehicle, where="Suspension parameters")
+            sus = build_suspension(vehicle, "rolling")
+        except VehicleError as exc:
+            raise FmuInputError(str(exc)) from None
+        self.ss = state_space_matrices(sus)
+        self.x = np.zeros(self.ss.A.shape[0])
+        self.u = np.zeros(len(self.inputs))
+        self._disc = {}
+
+    def _discrete(self, h):
+        d = self._disc.get(h)
+        if d is None:
+            n, m = self.ss.B.shape
+            E = np.zeros((n + m, n + m))
+            E[:n, :n] = self.ss.A
+            E[:n, n:] = self.ss.B
+            F = expm(E * h)
+            d = self._disc[h] = (F[:n, :n].copy(), F[:n, n:].copy())
+        return d
+
+    def _read_inputs(self):
+        for i, name in enumerate(self.inputs):
+            self.u[i] = self.values[name]
+
+    def compute_outputs(self):
+        self._read_inputs()
+        y = self.ss.C @ self.x + self.ss.D @ self.u
+        for name, val in zip(self.outputs, y):
+            self.values[name] = float(val)
+
+    def advance(self, t, h):
+        Ad, Bd = self._discrete(h)
+        self._read_inputs()
+        self.x = Ad @ self.x + Bd @ self.u
+
+    def output_dependencies(self):
+        ft = self.ss.feedthrough
+        return {o: [self.inputs[j] for j in np.flatnonzero(ft[i])]
+                for i, o in enumerate(self.outputs)}
+
+    # Tie-rod forces have direct feedthrough of the wheel forces.
+    FEEDTHROUGH = True
