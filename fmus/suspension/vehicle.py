@@ -127,9 +127,9 @@ def _schema():
         Field("tire.wheel_load_N", "float", "N", 0.0, 1e6, "physics.md (3.1 kN)", positive=True),
         Field("tire.longitudinal_slip_stiffness_N", "float", "N", 0.0, BIG,
               "physics.md (115 kN at 3.1 kN)", positive=True),
-        Field("tire.cornering_stiffness_N_per_rad", "float", "N/rad", 0.0, BIG, EST, positive=True),
-        Field("tire.longitudinal_relaxation_length_m", "float", "m", 0.0, 10.0, EST, positive=True),
-        Field("tire.lateral_relaxation_length_m", "float", "m", 0.0, 10.0, EST, positive=True),
+        Field("tire.cornering_stiffness_N_per_rad", "float", "N/rad", 0.0, BIG, EST, positive=True,
+              doc="relaxation lengths follow as slip / carcass stiffness, so a standing "
+                  "tire falls back exactly to the carcass stiffness"),
         Field("tire.pneumatic_trail_m", "float", "m", 0.0, 0.5, EST),
         Field("steering.wheel_inertia_kgm2", "float", "kg m^2", 0.0, 10.0, EST, positive=True),
         Field("steering.column_inertia_kgm2", "float", "kg m^2", 0.0, 10.0, EST, positive=True),
