@@ -409,6 +409,10 @@ class Bushing(_Element):
         Bi, Bj = model.marker_jacobian(cfg, self.mi), model.marker_jacobian(cfg, self.mj)
         G = np.zeros((6, model.n))
         G[:3] = Ei.T @ (Bj - Bi)
+        if self.mi.body is not None:
+            # The frame turns with body i: d(E_i^T d) = E_i^T skew(d) dpi_i.
+            c = 6 * self.mi.body + 3
+            G[:3, c:c + 3] += Ei.T @ skew(cfg.point(self.mj) - cfg.point(self.mi))
         G[3:] = Ei.T @ (model.rotation_rows(self.mj.body) - model.rotation_rows(self.mi.body))
         return G
 
