@@ -1,0 +1,898 @@
+"""Quasi-static K&C (SPMD rig) analysis of the suspension (seed paper Eq. 1-7).
+
+Two solvers of the same static problem
+``Phi(q) = 0`` (Eq. 1), ``Q^e(q) + f(q, alpha) - Phi_q^T(q) lambda = 0``
+(Eq. 2, with ``f^A = Q^e + f``: elastic plus applied generalized forces) on a
+:class:`fmus.suspension.multibody.Model`, where the applied dead loads
+``f(alpha)`` follow a load factor ``alpha`` from 0 to 1:
+
+* :func:`solve_incremental`: the paper's piecewise-linear incremental
+  solution (Eq. 5).  Each step solves the linear elasto-kinematic system at
+  the current configuration ``q^n``::
+
+      [K(q^n)      Phi_q^T(q^n)] [dq^n       ]   [f^{n+1} + Q^e(q^n)]
+      [Phi_q(q^n)  0           ] [lambda^{n+1}] = [-Phi(q^n)          ]
+
+  and moves the bodies with the small-rotation update of the orientation
+  matrices (Eq. 6) and of body-fixed vectors (Eq. 7).  When step ``n`` ended
+  in equilibrium, ``f^n + Q^e(q^n) = Phi_q^T lambda^n`` and ``Phi(q^n) = 0``,
+  so the right-hand side is ``[Delta f + Phi_q^T lambda^n; 0]``: exactly
+  Eq. 5.  Using the exact ``Q^e(q^n)`` and ``Phi(q^n)`` instead of their
+  linear predictions feeds each step's linearization error back into the
+  next one, so the error does not accumulate (``correct_residual=True``,
+  the default).  Because Eq. 4's ``K`` is not the full tangent of Eq. 3
+  (it omits the geometric stiffness of the constraint forces and of the
+  dead loads), the corrected scheme is first order in the increment size;
+  with ``tangent="full"`` it is second order.  ``correct_residual=False``
+  is the paper's literal Eq. 5: the elastic force is carried along as its
+  linear prediction ``Q^e <- Q^e - K dq`` and the constraint right-hand
+  side is zero; with Eq. 4's ``K`` it converges to a nearby state, not to
+  the exact equilibrium.
+* :func:`solve_exact`: the exact nonlinear equilibrium with finite
+  rotations by Newton-Raphson on Eq. 1-3 with load continuation.  The
+  Jacobian of Eq. 3 is formed by central finite differences of the exact
+  residual (:meth:`Model.residual`, evaluated piece by piece), so it includes
+  the geometric stiffness of the constraint forces and of the dead loads,
+  which ``K`` of Eq. 4-5 leaves out.  It is the independent check of the
+  incremental solution: both approach the same equilibrium, the incremental
+  one to first order in the increment size.
+
+Load cases (:func:`spmd_analysis`) on the ``spmd`` model (vehicle body
+fixed, rack locked, no tire springs): parallel and opposite wheel travel by
+a vertical pad force at the contact patches, and a longitudinal force, a
+lateral force and an aligning torque at the contact patches with the wheel
+held vertically by a tire contact spring.  The design (reference)
+configuration carries the strut spring preload with undeflected bushings;
+the pad wrench that holds it there (:func:`design_pad_wrench`) is applied
+as a constant dead load, so zero load increment means zero travel.
+
+Units: SI inside ([m], [rad], [N], [N m]); the result curves use [mm],
+[deg], [N], [N/mm] and say so in their keys.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .mcpherson import SIDES, Suspension, build_suspension
+from .multibody import ContactSpring, Configuration, Model, PointLoad
+
+__all__ = [
+    "SpmdError", "ConvergenceError", "LoadPath", "solve_incremental", "solve_exact",
+    "design_pad_wrench", "case_loads", "spmd_model", "linear_wheel_rate", "LOAD_CASES",
+    "spmd_analysis", "format_table", "write_plots", "to_json", "configuration_error",
+]
+
+
+class SpmdError(ValueError):
+    """An SPMD analysis cannot be set up or solved."""
+
+
+class ConvergenceError(SpmdError):
+    """Newton-Raphson did not reach the requested tolerance."""
+
+
+@dataclass
+class LoadPath:
+    """Equilibrium states along a load path.
+
+    Attributes
+    ----------
+    alpha : ndarray (k,)
+        Load factors [-], ``alpha[0]`` the start.
+    configs : list of Configuration
+        Body poses at each load factor.
+    lam : list of ndarray (m,)
+        Lagrange multipliers (constraint forces ``-Phi_q^T lam`` on the
+        bodies [N, N m]) at each load factor.
+    iterations : list of int
+        Newton iterations per state (exact solver; zeros for incremental).
+    """
+
+    alpha: np.ndarray
+    configs: list
+    lam: list
+    iterations: list = field(default_factory=list)
+
+    @property
+    def final(self) -> Configuration:
+        """The configuration at the last load factor."""
+        return self.configs[-1]
+
+
+def _model(sus) -> Model:
+    model = getattr(sus, "model", sus)
+    if not isinstance(model, Model):
+        raise SpmdError(f"expected a Suspension or a multibody Model, got {type(sus).__name__}")
+    if not getattr(model, "_final", False):
+        raise SpmdError("the model is not finalized (call Model.finalize())")
+    return model
+
+
+def _load_function(loads) -> Callable[[float], Sequence[PointLoad]]:
+    """``loads_at(alpha)``: a callable passes through, a list is scaled."""
+    if callable(loads):
+        return loads
+    base = list(loads)
+    for ld in base:
+        if not isinstance(ld, PointLoad):
+            raise SpmdError(f"loads must be PointLoad objects, got {type(ld).__name__}")
+
+    def scaled(alpha):
+        return [PointLoad(ld.marker, alpha * np.asarray(ld.force, float),
+                          alpha * np.asarray(ld.moment, float)) for ld in base]
+    return scaled
+
+
+def _generalized(model, cfg, loads):
+    f = np.zeros(model.n)
+    for ld in loads:
+        f += ld.generalized(model, cfg)
+    return f
+
+
+def _kkt_solve(K, Phi_q, rhs_f, rhs_c, what):
+    n, m = K.shape[0], Phi_q.shape[0]
+    A = np.empty((n + m, n + m))
+    A[:n, :n] = K
+    A[:n, n:] = Phi_q.T
+    A[n:, :n] = Phi_q
+    A[n:, n:] = 0.0
+    try:
+        x = np.linalg.solve(A, np.concatenate([rhs_f, rhs_c]))
+    except np.linalg.LinAlgError:
+        raise SpmdError(f"{what}: the elasto-kinematic matrix is singular "
+                        "(a body is unsupported in this load case)") from None
+    if not np.all(np.isfinite(x)):
+        raise SpmdError(f"{what}: the solution is not finite")
+    return x[:n], x[n:]
+
+
+def _tangent(model, cfg):
+    """Symmetric tangent stiffness K (n, n), exact elastic force Q^e (n,),
+    constraint values Phi (m,) and Jacobian Phi_q (m, n) in one pass."""
+    n = model.n
+    K = np.zeros((n, n))
+    Q = np.zeros(n)
+    for e in model.elements:
+        Ke, _ = e.stiffness_damping(model, cfg)
+        K += Ke
+        Q += e.force(model, cfg)
+    phi, Phi_q, _ = model.constraints(cfg)
+    # Same symmetrization as Model.assemble: K is Eq. 4's stiffness.
+    return 0.5 * (K + K.T), Q, phi, Phi_q
+
+
+def _initial_multipliers(model, cfg, Q, f, Phi_q):
+    """Least-squares ``lambda`` with ``Phi_q^T lambda = Q^e + f`` (exact
+    when the start is an equilibrium)."""
+    if Phi_q.shape[0] == 0:
+        return np.zeros(0)
+    return np.linalg.lstsq(Phi_q.T, Q + f, rcond=None)[0]
+
+
+def solve_incremental(sus, loads, n_increments, *, start=None, correct_residual=True,
+                      orthonormalize=True, tangent="model", fd_step=1e-6):
+    """Piecewise-linear incremental quasi-static solution (Eq. 5-7).
+
+    At each increment ``n -> n+1`` (load factor ``alpha = (n+1)/N``) solve::
+
+        [K(q^n) Phi_q^T(q^n); Phi_q(q^n) 0] [dq; lambda^{n+1}]
+            = [f^{n+1}(q^n) + Q^e(q^n); -Phi(q^n)]
+
+    with ``K`` the tangent stiffness of Eq. 4 (elements only, including the
+    preload geometric stiffness of springs), ``Q^e`` the exact elastic
+    generalized force and ``f^{n+1}`` the dead loads at the new load factor
+    applied at the current marker positions.  If the previous state is an
+    equilibrium the right-hand side equals ``[Delta f + Phi_q^T lambda^n; 0]``,
+    which is the paper's Eq. 5; the exact residual form keeps the error
+    from drifting.  The bodies then move by ``cfg.update(dq, exact=False)``:
+    ``A^{n+1} = (I + skew(dpi)) A^n`` (Eq. 6), body-fixed vectors following
+    Eq. 7.
+
+    Parameters
+    ----------
+    sus : Suspension or Model
+        A finalized model (``sus.model`` of a :class:`Suspension`).
+    loads : callable or sequence of PointLoad
+        ``loads(alpha)`` returning the total dead loads at load factor
+        ``alpha`` [-] (forces [N], moments [N m]); or a list of
+        :class:`PointLoad` that is scaled by ``alpha``.
+    n_increments : int
+        Number of equal load increments (>= 1).
+    start : Configuration, optional
+        Start configuration at ``alpha = 0`` (default: the reference one).
+    correct_residual : bool
+        True (default): exact ``Q^e(q^n)`` and ``-Phi(q^n)`` on the right
+        (residual-corrected).  False: the paper's literal Eq. 5, elastic
+        force carried as its linear prediction ``Q^e <- Q^e - K dq``,
+        constraint right-hand side 0.  That form integrates
+        ``dq/dalpha = K^-1 df/dalpha`` and so converges to the exact
+        equilibrium only if ``K`` is the full tangent: with Eq. 4's ``K``,
+        which omits the geometric stiffness of the constraint forces and
+        dead loads, it converges to a nearby but different state (on the
+        shipped vehicle about 3 mm off at 80 mm travel).
+    tangent : {"model", "full"}
+        ``"model"`` (default): ``K`` of Eq. 4-5 (:meth:`Model.assemble`).
+        ``"full"``: the exact tangent of Eq. 3 by central differences (as
+        in :func:`solve_exact`, about 15x slower per step); the corrected
+        scheme then converges to second order.
+    orthonormalize : bool
+        Re-orthonormalize the Eq. 6 update (polar decomposition).
+    fd_step : float
+        Finite-difference step for ``tangent="full"`` [m, rad].
+
+    Returns
+    -------
+    LoadPath
+        ``n_increments + 1`` states, ``alpha = 0, 1/N, ..., 1``.
+
+    Raises
+    ------
+    SpmdError
+        Bad arguments or a singular elasto-kinematic matrix.
+    """
+    model = _model(sus)
+    if int(n_increments) != n_increments or n_increments < 1:
+        raise SpmdError(f"n_increments = {n_increments!r}: allowed an integer >= 1")
+    n_increments = int(n_increments)
+    if tangent not in ("model", "full"):
+        raise SpmdError(f"tangent {tangent!r}: allowed model, full")
+    loads_at = _load_function(loads)
+    if tangent == "full" and not correct_residual:
+        raise SpmdError("tangent='full' needs correct_residual=True: the carried "
+                        "elastic force of the literal Eq. 5 has no constraint-force part")
+    res = _Residual(model) if tangent == "full" else None
+    cfg = model.ref.copy() if start is None else start.copy()
+    K, Q, phi, Phi_q = _tangent(model, cfg)
+    lam0 = _initial_multipliers(model, cfg, Q, _generalized(model, cfg, loads_at(0.0)), Phi_q)
+    alphas = np.linspace(0.0, 1.0, n_increments + 1)
+    configs, lams = [cfg], [lam0]
+    Q_carried = Q
+    for k in range(n_increments):
+        if k:
+            K, Q, phi, Phi_q = _tangent(model, cfg)
+        f = _generalized(model, cfg, loads_at(alphas[k + 1]))
+        if res is not None:
+            # Stiffness = -d(Q^e + f - Phi_q^T lambda^n)/dq.  Linearizing
+            # Phi_q^T lambda about lambda^n and solving for the total
+            # lambda^{n+1} leaves the right-hand side f + Q^e unchanged.
+            K = -res.jacobian(cfg, lams[-1], loads_at(alphas[k + 1]), Phi_q,
+                              fd_step)[:model.n, :model.n]
+        if correct_residual:
+            dq, lam = _kkt_solve(K, Phi_q, f + Q, -phi, f"increment {k + 1}")
+        else:
+            dq, lam = _kkt_solve(K, Phi_q, f + Q_carried, np.zeros_like(phi),
+                                 f"increment {k + 1}")
+            Q_carried = Q_carried - K @ dq
+        cfg = cfg.update(dq, exact=False, orthonormalize=orthonormalize)
+        configs.append(cfg)
+        lams.append(lam)
+    return LoadPath(alphas, configs, lams, [0] * len(alphas))
+
+
+# ------------------------------------------------------------ exact solver
+class _Residual:
+    """Exact residual of Eq. 1-2 split into pieces (elements, joints, loads)
+    so that a finite-difference column, which moves one body, re-evaluates
+    only the pieces attached to that body."""
+
+    def __init__(self, model):
+        self.model = model
+        self.rows = []
+        k = 0
+        for j in model.joints:
+            self.rows.append(slice(k, k + len(j.rows)))
+            k += len(j.rows)
+        self.m = k
+        nb = len(model.bodies)
+        self.elements_of = [[e for e in model.elements
+                             if b in (e.mi.body, e.mj.body)] for b in range(nb)]
+        self.joints_of = [[(j, s) for j, s in zip(model.joints, self.rows)
+                           if b in (j.mi.body, j.mj.body)] for b in range(nb)]
+
+    def full(self, cfg, lam, loads):
+        """Force residual (n,), constraint residual (m,) and Phi_q (m, n)."""
+        model = self.model
+        f = model.elastic_force(cfg) + _generalized(model, cfg, loads)
+        phi = np.zeros(self.m)
+        Phi_q = np.zeros((self.m, model.n))
+        for j, s in zip(model.joints, self.rows):
+            phi[s], Phi_q[s] = j.evaluate(model, cfg)
+        return f - Phi_q.T @ lam, phi, Phi_q
+
+    def partial(self, b, cfg, lam, loads):
+        """Contribution of the pieces attached to body ``b``."""
+        model = self.model
+        f = np.zeros(model.n)
+        phi = np.zeros(self.m)
+        for e in self.elements_of[b]:
+            f += e.force(model, cfg)
+        for j, s in self.joints_of[b]:
+            p, J = j.evaluate(model, cfg)
+            phi[s] = p
+            f -= J.T @ lam[s]
+        for ld in loads:
+            if ld.marker.body == b:
+                f += ld.generalized(model, cfg)
+        return f, phi
+
+    def jacobian(self, cfg, lam, loads, Phi_q, h):
+        """Central-difference Jacobian of Eq. 3, (n+m, n+m)."""
+        n, m = self.model.n, self.m
+        J = np.zeros((n + m, n + m))
+        for b in range(len(self.model.bodies)):
+            for k in range(6):
+                plus, minus = _perturbed(cfg, b, k, h), _perturbed(cfg, b, k, -h)
+                fp, pp = self.partial(b, plus, lam, loads)
+                fm, pm = self.partial(b, minus, lam, loads)
+                c = 6 * b + k
+                J[:n, c] = (fp - fm) / (2.0 * h)
+                J[n:, c] = (pp - pm) / (2.0 * h)
+        # The residual is linear in lambda: that block is exact.
+        J[:n, n:] = -Phi_q.T
+        return J
+
+
+def _perturbed(cfg, b, k, h):
+    """``cfg`` with coordinate ``k`` of body ``b`` moved by ``h`` using the
+    exact update of :meth:`Configuration.update` (finite rotation)."""
+    new = Configuration(cfg.r.copy(), cfg.R.copy())
+    if k < 3:
+        new.r[b, k] += h
+    else:
+        v = np.zeros(3)
+        v[k - 3] = h
+        new.R[b] = Rotation.from_rotvec(v).as_matrix() @ cfg.R[b]
+    return new
+
+
+def solve_exact(sus, loads, n_steps=4, *, alphas=None, start=None, lam0=None,
+                force_tol=1e-9, constraint_tol=1e-12, max_iter=25, max_bisections=6,
+                fd_step=1e-6):
+    """Exact nonlinear static equilibrium by Newton-Raphson (Eq. 1-3).
+
+    Unknowns ``dq`` (increments about the current pose, applied with the
+    finite-rotation update ``cfg.update(dq, exact=True)``) and ``lambda``.
+    Each iteration solves Eq. 3, ``J [dq; d lambda] = -[r_f; Phi]``, with
+    ``r_f = Q^e + f - Phi_q^T lambda`` from :meth:`Model.residual`.  The
+    ``dq`` columns of ``J`` are central differences of the residual (step
+    ``fd_step`` in [m] or [rad]; truncation error ``O(h^2)``, far below the
+    tolerance), so ``J`` contains the constraint-force and dead-load
+    geometric stiffness and Newton converges quadratically; the ``lambda``
+    columns are the exact ``-Phi_q^T``.  The load is applied by
+    continuation over the load factors ``alphas``; a step that fails to
+    converge is bisected up to ``max_bisections`` times.
+
+    Parameters
+    ----------
+    sus : Suspension or Model
+    loads : callable or sequence of PointLoad
+        As for :func:`solve_incremental`.
+    n_steps : int
+        Equal continuation steps from 0 to 1 (ignored if ``alphas`` given).
+    alphas : array_like, optional
+        Increasing load factors [-] at which to return equilibria; the
+        first is the start state's load factor (normally 0).
+    start : Configuration, optional
+        Start pose (default reference); need not be an equilibrium.
+    lam0 : ndarray, optional
+        Start multipliers (default least squares at the start pose).
+    force_tol : float
+        Convergence when ``max|r_f| <= force_tol * scale`` with ``scale``
+        the largest generalized elastic or applied force [N or N m] (>= 1).
+    constraint_tol : float
+        and ``max|Phi| <= constraint_tol`` [m or -].
+    max_iter : int
+        Newton iterations per continuation step.
+    max_bisections : int
+        Times a failing step may be halved.
+    fd_step : float
+        Finite-difference step [m, rad].
+
+    Returns
+    -------
+    LoadPath
+        Equilibria at ``alphas`` with the Newton iterations used.
+
+    Raises
+    ------
+    ConvergenceError
+        A continuation step does not converge even after bisection; the
+        message gives the load factor and the residual reached.
+    """
+    model = _model(sus)
+    loads_at = _load_function(loads)
+    if alphas is None:
+        if int(n_steps) != n_steps or n_steps < 1:
+            raise SpmdError(f"n_steps = {n_steps!r}: allowed an integer >= 1")
+        alphas = np.linspace(0.0, 1.0, int(n_steps) + 1)
+    alphas = np.asarray(alphas, dtype=float)
+    if alphas.ndim != 1 or len(alphas) < 1 or np.any(np.diff(alphas) <= 0):
+        raise SpmdError("alphas must be a strictly increasing sequence of load factors")
+    res = _Residual(model)
+    cfg = model.ref.copy() if start is None else start.copy()
+    if lam0 is None:
+        _, Q, _, Phi_q = _tangent(model, cfg)
+        lam0 = _initial_multipliers(model, cfg, Q, _generalized(model, cfg,
+                                                                loads_at(alphas[0])), Phi_q)
+    lam = np.array(lam0, dtype=float)
+    # The first state is solved too: a start that is not an equilibrium is
+    # brought to one at alphas[0].
+    cfg, lam, it = _newton(res, cfg, lam, loads_at(alphas[0]), force_tol, constraint_tol,
+                           max_iter, fd_step, alphas[0])
+    configs, lams, iters = [cfg], [lam], [it]
+    for a_prev, a_next in zip(alphas[:-1], alphas[1:]):
+        cfg, lam, it = _continue(res, cfg, lam, loads_at, a_prev, a_next, force_tol,
+                                 constraint_tol, max_iter, fd_step, max_bisections)
+        configs.append(cfg)
+        lams.append(lam)
+        iters.append(it)
+    return LoadPath(alphas, configs, lams, iters)
+
+
+def _continue(res, cfg, lam, loads_at, a0, a1, ftol, ctol, max_iter, h, bisections):
+    try:
+        return _newton(res, cfg, lam, loads_at(a1), ftol, ctol, max_iter, h, a1)
+    except ConvergenceError:
+        if bisections <= 0:
+            raise
+    am = 0.5 * (a0 + a1)
+    cfg, lam, i1 = _continue(res, cfg, lam, loads_at, a0, am, ftol, ctol, max_iter, h,
+                             bisections - 1)
+    cfg, lam, i2 = _continue(res, cfg, lam, loads_at, am, a1, ftol, ctol, max_iter, h,
+                             bisections - 1)
+    return cfg, lam, i1 + i2
+
+
+def _newton(res, cfg, lam, loads, ftol, ctol, max_iter, h, alpha):
+    model = res.model
+    n = model.n
+    scale = max(1.0, np.abs(model.elastic_force(cfg)).max(),
+                np.abs(_generalized(model, cfg, loads)).max())
+    for it in range(max_iter + 1):
+        r_f, phi, Phi_q = res.full(cfg, lam, loads)
+        rf, rc = np.abs(r_f).max(initial=0.0), np.abs(phi).max(initial=0.0)
+        if not (np.isfinite(rf) and np.isfinite(rc)):
+            break
+        if rf <= ftol * scale and rc <= ctol:
+            return cfg, lam, it
+        if it == max_iter:
+            break
+        J = res.jacobian(cfg, lam, loads, Phi_q, h)
+        try:
+            x = np.linalg.solve(J, -np.concatenate([r_f, phi]))
+        except np.linalg.LinAlgError:
+            raise ConvergenceError(f"Newton-Raphson at load factor {alpha:.4g}: "
+                                   "singular Jacobian") from None
+        cfg = cfg.update(x[:n], exact=True)
+        lam = lam + x[n:]
+    raise ConvergenceError(
+        f"Newton-Raphson did not converge at load factor {alpha:.4g} within {max_iter} "
+        f"iterations: force residual {rf:.3g} (tolerance {ftol * scale:.3g}) N, "
+        f"constraint residual {rc:.3g} (tolerance {ctol:.3g})")
+
+
+def configuration_error(a: Configuration, b: Configuration, arm=1.0):
+    """Largest pose difference between two configurations [m]: body
+    translations and rotation angles times ``arm`` [m] (a rotation of
+    1 mrad at 1 m counts as 1 mm)."""
+    dr = np.abs(a.r - b.r).max(initial=0.0)
+    rel = Rotation.from_matrix(np.einsum("bij,bkj->bik", a.R, b.R))
+    return max(dr, arm * np.abs(rel.magnitude()).max(initial=0.0))
+
+
+# ------------------------------------------------------------ load cases
+_SIGN = {"left": 1.0, "right": -1.0}
+
+#: name -> (description, input, unit of the input)
+LOAD_CASES = {
+    "parallel_travel": ("vertical pad force at both contact patches, same sense "
+                        "(bump positive)", "Fz", "N"),
+    "opposite_travel": ("vertical pad force at the contact patches, left up when right "
+                        "down (left bump positive)", "Fz", "N"),
+    "longitudinal_force": ("longitudinal force at both contact patches (forward "
+                           "positive, braking negative)", "Fx", "N"),
+    "lateral_force": ("lateral force at both contact patches, same global sense "
+                      "(+y = to the left)", "Fy", "N"),
+    "aligning_torque": ("moment about the vertical at both contact patches, same "
+                        "sense (+z = steering left)", "Mz", "N m"),
+}
+_TRAVEL_CASES = ("parallel_travel", "opposite_travel")
+
+
+def spmd_model(vehicle=None, tire_support=False) -> Suspension:
+    """The ``spmd`` suspension model, optionally with the wheels held
+    vertically by the tire's vertical stiffness.
+
+    Parameters
+    ----------
+    vehicle : dict, optional
+        Validated data set (default: the shipped vehicle).
+    tire_support : bool
+        Add a vertical-only :class:`ContactSpring` (``tire.vertical_
+        stiffness_N_per_m``, no preload) at each contact patch, as for the
+        force load cases, where a pad holds the wheel up against the
+        spring while the force is applied.
+
+    Returns
+    -------
+    Suspension
+    """
+    sus = build_suspension(vehicle, "spmd")
+    if tire_support:
+        kz = sus.vehicle["tire"]["vertical_stiffness_N_per_m"]
+        for side in SIDES:
+            sus.model.add_element(ContactSpring(f"tire_vertical_{side}",
+                                                sus.sides[side].contact_patch, (0.0, 0.0, kz)))
+        # finalize() only rebinds joints and elements to the unchanged
+        # reference pose, so calling it again is safe and binds the springs.
+        sus.model.finalize()
+    return sus
+
+
+def design_pad_wrench(sus):
+    """Pad wrench at each contact patch that holds the reference (design)
+    configuration in equilibrium, with the multipliers.
+
+    At the reference pose all bushings are undeflected and only the strut
+    spring preload acts, so it is the knuckle's support reaction: solved as
+    ``Phi_q^T lambda - sum_s B_s^T w_s = Q^e(ref)`` by least squares and
+    checked to be exact.
+
+    Returns
+    -------
+    wrench : dict
+        side -> (force (3,) [N], moment (3,) [N m]) in global axes.
+    lam : ndarray (m,)
+        Multipliers at the design state.
+
+    Raises
+    ------
+    SpmdError
+        If no pad wrench balances the design state.
+    """
+    model = sus.model
+    ref = model.ref
+    _, Q, _, Phi_q = _tangent(model, ref)
+    cols = [Phi_q.T]
+    for side in SIDES:
+        si = sus.sides[side]
+        G = np.zeros((model.n, 6))
+        G[:, :3] = model.marker_jacobian(ref, si.contact_patch).T
+        G[6 * si.knuckle + 3:6 * si.knuckle + 6, 3:] = np.eye(3)
+        cols.append(-G)
+    A = np.hstack(cols)
+    x = np.linalg.lstsq(A, Q, rcond=None)[0]
+    miss = np.abs(A @ x - Q).max()
+    if miss > 1e-8 * max(1.0, np.abs(Q).max()):
+        raise SpmdError(f"no pad wrench balances the design configuration "
+                        f"(unbalanced {miss:.3g} N)")
+    m = Phi_q.shape[0]
+    w = {side: (x[m + 6 * i:m + 6 * i + 3], x[m + 6 * i + 3:m + 6 * i + 6])
+         for i, side in enumerate(SIDES)}
+    return w, x[:m]
+
+
+def case_loads(sus, case, amplitude, wrench):
+    """Dead loads of a load case as a function of the load factor.
+
+    Parameters
+    ----------
+    sus : Suspension
+    case : str
+        One of :data:`LOAD_CASES`.
+    amplitude : float
+        The case's input at ``alpha = 1`` [N or N m]; for opposite travel
+        the left pad's force (the right one gets minus it).
+    wrench : dict
+        Design pad wrench, :func:`design_pad_wrench`.
+
+    Returns
+    -------
+    callable
+        ``loads(alpha)`` -> list of :class:`PointLoad` at the contact
+        patches: design wrench plus ``alpha * amplitude`` of the input.
+    """
+    def at(alpha):
+        out = []
+        for side in SIDES:
+            F0, M0 = wrench[side]
+            F, M = F0.copy(), M0.copy()
+            a = alpha * amplitude
+            if case == "parallel_travel":
+                F[2] += a
+            elif case == "opposite_travel":
+                F[2] += a * _SIGN[side]
+            elif case == "longitudinal_force":
+                F[0] += a
+            elif case == "lateral_force":
+                F[1] += a
+            else:
+                M[2] += a
+            out.append(PointLoad(sus.sides[side].contact_patch, F, M))
+        return out
+    return at
+
+
+def _side_load(case, side, value):
+    """The case's input as seen by one side (opposite travel flips it)."""
+    return value * _SIGN[side] if case == "opposite_travel" else value
+
+
+def linear_wheel_rate(sus, case="parallel_travel"):
+    """Wheel rate of the linear model (Eq. 4 at the design pose) [N/m]:
+    pad force over wheel-centre vertical travel, left side."""
+    model = sus.model
+    f = np.zeros(model.n)
+    for side in SIDES:
+        B = model.marker_jacobian(model.ref, sus.sides[side].contact_patch)
+        f += B[2] * _side_load(case, side, 1.0)
+    dq, _ = model.solve_static(f)
+    dz = (model.marker_jacobian(model.ref, sus.sides["left"].wheel_centre) @ dq)[2]
+    if dz <= 0:
+        raise SpmdError(f"{case}: the linear model does not move the wheel up under an "
+                        "upward pad force")
+    return 1.0 / dz
+
+
+def _metrics(sus, cfg, side):
+    model = sus.model
+    si = sus.sides[side]
+    toe, camber = sus.wheel_angles(cfg, side)
+    kpi, caster, scrub, trail = sus.steering_axis(cfg, side)
+    dwc = cfg.point(si.wheel_centre) - model.ref.point(si.wheel_centre)
+    dpatch = cfg.point(si.contact_patch) - model.ref.point(si.contact_patch)
+    return {
+        "travel_mm": 1e3 * dwc[2],
+        "toe_deg": math.degrees(toe),
+        "camber_deg": math.degrees(camber),
+        "caster_deg": math.degrees(caster),
+        "kpi_deg": math.degrees(kpi),
+        "scrub_mm": 1e3 * scrub,
+        "trail_mm": 1e3 * trail,
+        "track_change_mm": 1e3 * dpatch[1] * _SIGN[side],
+        "wheel_centre_x_mm": 1e3 * dwc[0],
+    }
+
+
+def _solve_case(sus, case, amplitude, n, method, wrench, lam0):
+    """Sweep ``-amplitude .. +amplitude`` as two load paths from the design
+    state; returns load factors (-1..1) and configurations."""
+    halves = []
+    for sign in (-1.0, 1.0):
+        loads = case_loads(sus, case, sign * amplitude, wrench)
+        if method == "incremental":
+            path = solve_incremental(sus, loads, n)
+        elif method == "exact":
+            path = solve_exact(sus, loads, alphas=np.linspace(0.0, 1.0, n + 1), lam0=lam0)
+        else:
+            raise SpmdError(f"method {method!r}: allowed incremental, exact")
+        halves.append((sign * path.alpha, path.configs))
+    (a_neg, c_neg), (a_pos, c_pos) = halves
+    return (np.concatenate([a_neg[::-1], a_pos[1:]]), c_neg[::-1] + c_pos[1:])
+
+
+def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=2000.0,
+                  mz=100.0, cases=tuple(LOAD_CASES), method="incremental"):
+    """Run the SPMD load cases and return their curves (JSON-able).
+
+    Each case sweeps its input from ``-amplitude`` to ``+amplitude`` as two
+    load paths from the design state (``n_increments`` each).  For wheel
+    travel the pad force amplitude is the linear wheel rate (Eq. 4) times
+    ``travel``; the travel actually reached is in the curves.
+
+    Parameters
+    ----------
+    vehicle : dict, optional
+        Validated data set (default: the shipped vehicle).
+    n_increments : int
+        Increments (incremental) or continuation steps (exact) per half sweep.
+    travel : float
+        Nominal wheel travel for the travel cases [m].
+    fx, fy : float
+        Longitudinal and lateral force amplitudes [N].
+    mz : float
+        Aligning torque amplitude [N m].
+    cases : sequence of str
+        Subset of :data:`LOAD_CASES`.
+    method : {"incremental", "exact"}
+
+    Returns
+    -------
+    dict
+        ``{"method", "increments", "vehicle", "design_pad_wrench",
+        "linear_wheel_rate_N_per_mm", "cases": {case: {"description",
+        "input", "unit", "amplitude", "load", "left": curves, "right":
+        curves}}}``; curves are lists keyed with their units (``travel_mm``,
+        ``toe_deg``, ``camber_deg``, ``caster_deg``, ``kpi_deg``,
+        ``scrub_mm``, ``trail_mm``, ``track_change_mm``, ``load`` (the
+        side's own input), and ``wheel_rate_N_per_mm`` for travel or
+        ``compliance_steer_deg_per_kN`` / ``compliance_camber_deg_per_kN``
+        (per 100 N m for the torque) for force cases).  Toe-in, camber top
+        outward and track change outward are positive.
+    """
+    unknown = [c for c in cases if c not in LOAD_CASES]
+    if unknown:
+        raise SpmdError(f"unknown load case {unknown[0]!r}: allowed {', '.join(LOAD_CASES)}")
+    for name, val in (("travel", travel), ("fx", fx), ("fy", fy), ("mz", mz)):
+        if not (np.isfinite(val) and val > 0):
+            raise SpmdError(f"{name} = {val!r}: must be a finite number > 0")
+    free = spmd_model(vehicle)
+    rigs = {False: (free, *design_pad_wrench(free))}
+    out = {"method": method, "increments": int(n_increments),
+           "vehicle": free.vehicle.get("vehicle", {}).get("name", ""),
+           "design_pad_wrench": {s: {"force_N": w[0].tolist(), "moment_Nm": w[1].tolist()}
+                                 for s, w in rigs[False][1].items()},
+           "linear_wheel_rate_N_per_mm": {}, "cases": {}}
+    for case in cases:
+        desc, inp, unit = LOAD_CASES[case]
+        travel_case = case in _TRAVEL_CASES
+        if not travel_case and True not in rigs:
+            # The force cases need the wheel held up: same vehicle, plus
+            # the tire's vertical spring (its design wrench is the same).
+            supported = spmd_model(free.vehicle, tire_support=True)
+            rigs[True] = (supported, *design_pad_wrench(supported))
+        sus, wrench, lam0 = rigs[not travel_case]
+        if travel_case:
+            rate = linear_wheel_rate(sus, case)
+            out["linear_wheel_rate_N_per_mm"][case] = rate / 1e3
+            amplitude = rate * travel
+        else:
+            amplitude = {"longitudinal_force": fx, "lateral_force": fy,
+                         "aligning_torque": mz}[case]
+        alpha, configs = _solve_case(sus, case, amplitude, n_increments, method, wrench, lam0)
+        load = alpha * amplitude
+        entry = {"description": desc, "input": inp, "unit": unit, "amplitude": amplitude,
+                 "load": load.tolist()}
+        for side in SIDES:
+            rows = [_metrics(sus, c, side) for c in configs]
+            curves = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+            own = _side_load(case, side, load)
+            curves["load"] = own
+            if travel_case:
+                curves["wheel_rate_N_per_mm"] = np.gradient(own, curves["travel_mm"])
+            else:
+                per = own / (1e3 if unit == "N" else 1e2)
+                tag = "kN" if unit == "N" else "100Nm"
+                curves[f"compliance_steer_deg_per_{tag}"] = np.gradient(curves["toe_deg"], per)
+                curves[f"compliance_camber_deg_per_{tag}"] = np.gradient(curves["camber_deg"],
+                                                                         per)
+            entry[side] = {k: np.asarray(v, float).tolist() for k, v in curves.items()}
+        out["cases"][case] = entry
+    return out
+
+
+# ------------------------------------------------------------ reporting
+_COLUMNS = [  # key, header, unit, format
+    ("travel_mm", "travel", "mm", "{:8.1f}"),
+    ("toe_deg", "toe", "deg", "{:8.3f}"),
+    ("camber_deg", "camber", "deg", "{:8.3f}"),
+    ("caster_deg", "caster", "deg", "{:8.3f}"),
+    ("kpi_deg", "KPI", "deg", "{:8.3f}"),
+    ("scrub_mm", "scrub", "mm", "{:8.2f}"),
+    ("trail_mm", "trail", "mm", "{:8.2f}"),
+    ("track_change_mm", "track", "mm", "{:8.2f}"),
+]
+
+
+def _rate_key(entry):
+    for k in entry["left"]:
+        if k.startswith("wheel_rate") or k.startswith("compliance_steer"):
+            return k
+    raise SpmdError("result has no rate or compliance curve")
+
+
+def format_table(result, fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
+    """Text table of an :func:`spmd_analysis` result.
+
+    Rows at the given fractions of each case's amplitude (for the travel
+    cases about -80, -40, 0, 40, 80 mm at the linear rate; the travel
+    actually reached is printed), per side; values between computed states
+    are interpolated linearly in the load.
+
+    Returns
+    -------
+    str
+    """
+    lines = [f"SPMD (K&C) analysis, {result['method']}, {result['increments']} "
+             f"increments per half sweep, vehicle {result['vehicle']!r}",
+             "sign: toe-in, camber top outward, track change outward positive; "
+             "body fixed, rack locked"]
+    for case, e in result["cases"].items():
+        rk = _rate_key(e)
+        rate_hdr = {"wheel_rate_N_per_mm": ("rate", "N/mm"),
+                    "compliance_steer_deg_per_kN": ("steer", "deg/kN"),
+                    "compliance_steer_deg_per_100Nm": ("steer", "deg/hNm")}[rk]
+        lines += ["", f"{case}: {e['description']}, amplitude {e['amplitude']:.1f} "
+                  f"{e['unit']}"]
+        if case in result.get("linear_wheel_rate_N_per_mm", {}):
+            lines[-1] += (f" (linear wheel rate {result['linear_wheel_rate_N_per_mm'][case]:.2f}"
+                          " N/mm)")
+        cols = [("load", e["input"], e["unit"], "{:8.1f}")] + _COLUMNS + \
+               [(rk, rate_hdr[0], rate_hdr[1], "{:8.3f}")]
+        lines.append("side  " + "".join(f"{c[1]:>8s}" for c in cols))
+        lines.append("      " + "".join(f"{'[' + c[2] + ']':>8s}" for c in cols))
+        load = np.asarray(e["load"])
+        for side in SIDES:
+            for fr in fractions:
+                x = fr * e["amplitude"]
+                vals = [np.interp(x, load, np.asarray(e[side][c[0]])) if c[0] != "load"
+                        else _side_load(case, side, x) for c in cols]
+                # Roundoff-sized values would print as "-0.000".
+                vals = [0.0 if abs(v) < 1e-9 else v for v in vals]
+                lines.append(f"{side:6s}" + "".join(c[3].format(v) for c, v in zip(cols, vals)))
+    return "\n".join(lines)
+
+
+def _atomic_savefig(fig, path):
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=110)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_plots(result, directory):
+    """One PNG per load case (``spmd_<case>.png``) with the curves of both
+    sides, written atomically into ``directory`` (created if missing).
+
+    Returns
+    -------
+    list of str
+        Paths written.
+    """
+    # The object-oriented API with an explicit Agg canvas never touches
+    # pyplot's global backend, so it is safe inside other programs.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    os.makedirs(directory, exist_ok=True)
+    written = []
+    for case, e in result["cases"].items():
+        travel = case in _TRAVEL_CASES
+        if travel:
+            panels = _COLUMNS[1:] + [("wheel_rate_N_per_mm", "wheel rate", "N/mm", "")]
+        else:
+            tag = "kN" if e["unit"] == "N" else "100Nm"
+            unit = "deg/kN" if e["unit"] == "N" else "deg/100 N m"
+            panels = _COLUMNS + [(f"compliance_steer_deg_per_{tag}", "compliance steer", unit, ""),
+                                 (f"compliance_camber_deg_per_{tag}", "compliance camber",
+                                  unit, "")]
+        ncol = (len(panels) + 1) // 2
+        fig = Figure(figsize=(3.0 * ncol, 6.5))
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(2, ncol).ravel()
+        for ax, (key, title, unit, _) in zip(axes, panels):
+            for side, style in (("left", "-"), ("right", "--")):
+                x = e[side]["travel_mm"] if travel else e[side]["load"]
+                ax.plot(x, e[side][key], style, label=side)
+            ax.set_title(f"{title} [{unit}]", fontsize=10)
+            ax.set_xlabel("wheel travel [mm]" if travel else f"{e['input']} [{e['unit']}]")
+            ax.grid(True, alpha=0.3)
+        axes[0].legend()
+        fig.subplots_adjust(left=0.06, right=0.98, bottom=0.09, top=0.9, wspace=0.35,
+                            hspace=0.4)
+        fig.suptitle(f"SPMD {case.replace('_', ' ')}: {e['description']}", fontsize=11)
+        path = os.path.join(directory, f"spmd_{case}.png")
+        _atomic_savefig(fig, path)
+        written.append(path)
+    return written
+
+
+def to_json(result):
+    """The result as JSON text (the curves of :func:`spmd_analysis`)."""
+    return json.dumps(result, indent=1, allow_nan=False)

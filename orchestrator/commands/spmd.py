@@ -1,0 +1,83 @@
+"""``shimmy spmd``: quasi-static K&C (SPMD rig) analysis of the McPherson
+model, the paper's piecewise-linear incremental solution (Eq. 5-7) or the
+exact Newton-Raphson equilibrium (Eq. 1-3)."""
+
+from __future__ import annotations
+
+import os
+
+from . import (CliError, add_json_option, add_vehicle_option, load_vehicle_arg,
+               positive_int, print_json)
+
+DEFAULT_OUT = os.path.join("out", "spmd")
+
+
+def _errors():
+    from fmus.suspension.spmd import SpmdError
+    return (SpmdError,)
+
+
+#: Raised by the analysis for a case that cannot be solved: a user error.
+ERRORS = _errors()
+
+
+def register(subparsers):
+    from fmus.suspension.spmd import LOAD_CASES
+
+    p = subparsers.add_parser(
+        "spmd", help="K&C (SPMD rig) analysis: bump steer, camber, caster, KPI, scrub, "
+                     "trail, track change, wheel rate, compliance steer",
+        description="Quasi-static K&C analysis on the SPMD rig model (vehicle body fixed, "
+                    "rack locked): parallel and opposite wheel travel by a vertical pad "
+                    "force (about +-80 mm), longitudinal and lateral force and aligning "
+                    "torque at the contact patches (wheel held by the tire's vertical "
+                    "stiffness). Prints a table, --json gives the curves, and writes one "
+                    "PNG per load case.")
+    add_vehicle_option(p)
+    add_json_option(p)
+    p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
+                   help=f"folder for the PNG plots (default: {DEFAULT_OUT})")
+    p.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    p.add_argument("--increments", metavar="N", type=positive_int, default=50,
+                   help="load increments per half sweep (default 50); with --method "
+                        "exact: continuation steps")
+    p.add_argument("--method", choices=("incremental", "exact"), default="incremental",
+                   help="incremental: the paper's piecewise-linear solution, Eq. 5-7 "
+                        "(default); exact: Newton-Raphson on Eq. 1-3 with finite "
+                        "rotations (slower, the reference)")
+    p.add_argument("--case", action="append", choices=tuple(LOAD_CASES), default=None,
+                   help="load case to run (repeatable; default: all)")
+    p.add_argument("--travel-mm", metavar="MM", type=float, default=80.0,
+                   help="nominal wheel travel of the travel cases at the linear wheel "
+                        "rate [mm] (default 80)")
+    p.add_argument("--fx", metavar="N", type=float, default=2000.0,
+                   help="longitudinal force amplitude [N] (default 2000)")
+    p.add_argument("--fy", metavar="N", type=float, default=2000.0,
+                   help="lateral force amplitude [N] (default 2000)")
+    p.add_argument("--mz", metavar="NM", type=float, default=100.0,
+                   help="aligning torque amplitude [N m] (default 100)")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    """Run the analysis; returns the exit status (0)."""
+    from fmus.suspension import spmd
+
+    vehicle = load_vehicle_arg(args)
+    cases = tuple(dict.fromkeys(args.case)) if args.case else tuple(spmd.LOAD_CASES)
+    for name in ("travel_mm", "fx", "fy", "mz"):
+        value = getattr(args, name)
+        if not value > 0 or value != value or value == float("inf"):
+            raise CliError(f"--{name.replace('_', '-')} {value!r}: allowed a finite number > 0")
+    result = spmd.spmd_analysis(vehicle, n_increments=args.increments,
+                                travel=args.travel_mm / 1e3, fx=args.fx, fy=args.fy,
+                                mz=args.mz, cases=cases, method=args.method)
+    pngs = [] if args.no_plots else spmd.write_plots(result, args.out)
+    if args.json:
+        print_json({**result, "png": pngs})
+        return 0
+    print(spmd.format_table(result))
+    if pngs:
+        print()
+        print(f"plots: {', '.join(pngs)}")
+    return 0
