@@ -1,0 +1,163 @@
+"""The ``shimmy`` command line, run as a real process
+(``python -m orchestrator.cli``, the console script's entry point)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from orchestrator import cli
+
+MODE_KEYS = {"frequency_hz", "damping_ratio", "label", "phase"}
+
+
+def shimmy(*args, cwd):
+    env = dict(os.environ, PYTHONWARNINGS="ignore", MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *map(str, args)],
+                          cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def assert_user_error(res, *words):
+    assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
+
+
+def test_help(tmp_path):
+    res = shimmy("--help", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    for cmd in ("vehicle", "modes"):
+        assert cmd in res.stdout
+    for cmd in ("modes", "vehicle", "vehicle dump", "vehicle check"):
+        res = shimmy(*cmd.split(), "--help", cwd=tmp_path)
+        assert res.returncode == 0, (cmd, res.stderr)
+        assert "usage: shimmy" in res.stdout
+
+
+def test_every_command_takes_vehicle():
+    parser, _ = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    leaves = []
+    for name, p in sub.choices.items():
+        nested = [a for a in p._actions if a.__class__.__name__ == "_SubParsersAction"]
+        leaves += [(f"{name} {n}", q) for a in nested for n, q in a.choices.items()] or [(name, p)]
+    assert leaves
+    for name, p in leaves:
+        assert "--vehicle" in p.format_help(), f"`shimmy {name}` has no --vehicle"
+
+
+def test_command_modules_exist():
+    """Every module listed in cli.COMMANDS is written (the CLI skips missing
+    ones while they are being written)."""
+    import importlib.util
+
+    missing = [c for c in cli.COMMANDS
+               if importlib.util.find_spec(f"orchestrator.commands.{c}") is None]
+    assert not missing, f"command modules not written yet: {missing}"
+
+
+def test_modes_json(tmp_path):
+    res = shimmy("modes", "--json", "--count", "1", "--out", tmp_path / "png", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)
+    modes = data["modes"]
+    assert len(modes) >= 6
+    for m in modes:
+        assert MODE_KEYS <= set(m)
+        assert m["frequency_hz"] >= 0 and 0 <= m["damping_ratio"] <= 1
+        assert isinstance(m["label"], str) and m["phase"] in (
+            "in_phase", "out_of_phase", "left", "right", "none")
+    labels = {m["label"] for m in modes}
+    assert {"wheel_hop", "wheel_longitudinal", "wheel_camber"} <= labels
+    png = tmp_path / "png" / "mode_01.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list((tmp_path / "png").glob(".tmp-*"))
+
+
+def test_modes_table_and_default_plots(tmp_path):
+    res = shimmy("modes", "--count", "2", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "wheel_hop" in res.stdout and "freq [Hz]" in res.stdout
+    assert sorted(p.name for p in (tmp_path / "out" / "modes").iterdir()) == [
+        "mode_01.png", "mode_02.png"]
+
+
+def test_dump_then_modes(tmp_path):
+    res = shimmy("vehicle", "dump", "mine.toml", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "mine.toml").is_file()
+    # refuses to overwrite without --force
+    res = shimmy("vehicle", "dump", "mine.toml", cwd=tmp_path)
+    assert_user_error(res, "mine.toml", "--force")
+    assert shimmy("vehicle", "dump", "mine.toml", "--force", cwd=tmp_path).returncode == 0
+    res = shimmy("vehicle", "check", "mine.toml", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "48 coordinates" in res.stdout and "23 independent" in res.stdout
+    res = shimmy("modes", "--vehicle", "mine.toml", "--json", "--count", "0", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    dumped = json.loads(res.stdout)["modes"]
+    default = json.loads(shimmy("modes", "--json", "--count", "0", cwd=tmp_path).stdout)["modes"]
+    assert [m["frequency_hz"] for m in dumped] == pytest.approx(
+        [m["frequency_hz"] for m in default], rel=1e-12)
+
+
+def test_modes_rolling(tmp_path):
+    res = shimmy("modes", "--condition", "rolling", "--json", "--count", "0", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["condition"] == "rolling"
+
+
+def test_garbled_vehicle_file(tmp_path):
+    (tmp_path / "bad.toml").write_text("[hardpoints\nwheel_centre_m = [0.0, 0.75\n")
+    for cmd in (("modes",), ("vehicle", "check")):
+        res = shimmy(*cmd, "--vehicle", "bad.toml", cwd=tmp_path)
+        assert_user_error(res, "bad.toml", "not valid TOML")
+
+
+def test_negative_mass(tmp_path):
+    assert shimmy("vehicle", "dump", "neg.toml", cwd=tmp_path).returncode == 0
+    path = tmp_path / "neg.toml"
+    text = path.read_text()
+    start = text.index("[parts.lower_arm]")
+    i = text.index("mass_kg = 2.72", start)
+    path.write_text(text[:i] + "mass_kg = -2.72" + text[i + len("mass_kg = 2.72"):])
+    for cmd in (("modes", "--vehicle", "neg.toml"), ("vehicle", "check", "neg.toml")):
+        res = shimmy(*cmd, cwd=tmp_path)
+        assert_user_error(res, "neg.toml", "parts.lower_arm.mass_kg", "-2.72",
+                          "allowed (0, 10000] kg")
+
+
+def test_missing_vehicle_file(tmp_path):
+    res = shimmy("modes", "--vehicle", "nowhere.toml", cwd=tmp_path)
+    assert_user_error(res, "nowhere.toml", "not found")
+
+
+@pytest.mark.parametrize("args", [("modes", "--count", "-1"),
+                                  ("modes", "--condition", "flying"),
+                                  ("nonsense",)])
+def test_bad_option_value(tmp_path, args):
+    res = shimmy(*args, cwd=tmp_path)
+    assert res.returncode == 2
+    assert "Traceback" not in res.stderr
+    assert "error:" in res.stderr
+
+
+def test_no_command(tmp_path):
+    res = shimmy(cwd=tmp_path)
+    assert res.returncode == 2 and "usage: shimmy" in res.stderr
+
+
+def test_main_in_process(tmp_path, capsys):
+    """main(argv) returns the status instead of exiting."""
+    assert cli.main(["modes", "--json", "--count", "0"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["modes"]) >= 6
+    assert cli.main(["modes", "--vehicle", str(tmp_path / "x.toml"), "--count", "0"]) == 2
+    assert "not found" in capsys.readouterr().err
