@@ -75,7 +75,14 @@ def _stage(spec, root: Path):
     script = root / f"{spec.package}_slave.py"
     script.write_text(
         f'"""pythonfmu entry script of the {spec.model} FMU."""\n'
+        "import builtins as _builtins\n\n"
         f"from {spec.package}.{spec.folder}.fmu import {spec.model}\n\n"
+        "# pythonfmu (0.6.x-0.7.x, PySlaveInstance.cpp findClass) re-executes this\n"
+        "# script at every fmi2Instantiate and then releases one reference to the\n"
+        "# module's globals that it never owned (Py_DECREF on the borrowed result of\n"
+        "# PyModule_GetDict).  Holding one reference per execution keeps the module\n"
+        "# alive, so a second instance in the same process does not crash.\n"
+        '_builtins.__dict__.setdefault("_shimmy_fmu_keepalive", []).append(globals())\n\n'
         f'__all__ = ["{spec.model}"]\n')
     return script, pkg
 

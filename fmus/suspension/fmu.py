@@ -14,6 +14,8 @@ physics modules and nothing more.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -29,8 +31,13 @@ FMI_UNIT = {"m": "m", "kg": "kg", "kg m^2": "kg.m2", "N/m": "N/m", "N m/rad": "N
             "m/rev": "m/rev", "N m s/rad": "N.m.s/rad"}
 
 
+# Read once at import: an importer may delete the folder it extracted the
+# FMU to while the module stays cached in the process.
+_DEFAULT_VEHICLE = default_vehicle()
+
+
 def _parameter_vars():
-    default = default_vehicle()
+    default = _DEFAULT_VEHICLE
     out = []
     for key, f in SCHEMA.items():
         if f.kind == "str":
@@ -63,7 +70,7 @@ class Suspension(TableSlave):
     state_arrays = ("x",)
 
     def setup(self, params):
-        vehicle = default_vehicle()
+        vehicle = copy.deepcopy(_DEFAULT_VEHICLE)
         for key, f in SCHEMA.items():
             if f.kind == "vec3":
                 node = get(vehicle, key.rsplit(".", 1)[0])

@@ -1,0 +1,74 @@
+"""Small helpers for driving built FMUs through fmpy's FMU2Slave by
+variable name (never by raw value reference)."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+
+from ctypes import byref
+
+import fmpy
+from fmpy import calloc, free
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.logging import addLoggerProxy
+
+
+class Session:
+    """One instantiated FMU with name-based access and captured log lines."""
+
+    def __init__(self, path, instance_name="instance", unzip_dir=None):
+        self.md = fmpy.read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.var = {v.name: v for v in self.md.modelVariables}
+        self._own_dir = unzip_dir is None
+        self.dir = unzip_dir or fmpy.extract(str(path), tempfile.mkdtemp(prefix="fmu_"))
+        self.messages = []
+
+        def logger(component, instance, status, category, message):
+            self.messages.append(message.decode(errors="replace"))
+
+        # Our own callbacks (kept alive on self) so tests can read the log.
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(cb))
+        self._callbacks = cb
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        self.fmu.instantiate(loggingOn=True, callbacks=cb)
+
+    def init(self, params=None, start=0.0):
+        self.fmu.setupExperiment(startTime=start)
+        self.fmu.enterInitializationMode()
+        if params:
+            self.set(params)
+        self.fmu.exitInitializationMode()
+        return self
+
+    def set(self, values):
+        for k, v in values.items():
+            t = self.var[k].type
+            if t == "Real":
+                self.fmu.setReal([self.vr[k]], [float(v)])
+            elif t == "Integer":
+                self.fmu.setInteger([self.vr[k]], [int(v)])
+            elif t == "Boolean":
+                self.fmu.setBoolean([self.vr[k]], [bool(v)])
+            else:
+                self.fmu.setString([self.vr[k]], [str(v).encode() if isinstance(v, str) else v])
+
+    def get(self, names):
+        return self.fmu.getReal([self.vr[n] for n in names])
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        except Exception:  # noqa: BLE001 - already in error state
+            pass
+        self.fmu.freeInstance()
+        if self._own_dir:
+            shutil.rmtree(self.dir, ignore_errors=True)
