@@ -222,19 +222,24 @@ def test_unconstrained_body(default, condition):
     """Zero A and G bush rates leave the lower arms free to spin about their
     ball joints: the error names the lower arm."""
     v = _zero_bushings(default, ["lower_arm_front", "lower_arm_rear"])
-    with pytest.raises(VehicleError, match=r"unconstrained.*lower_arm_(left|right)"):
+    with pytest.raises(VehicleError, match=r"(unconstrained|not supported).*lower_arm_(left|right)"):
         build_suspension(v, condition)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Model.check_topology flags only |eigenvalue| ~ 0 of the reduced stiffness; without "
-    "its four mounts the subframe hangs on the lower arms with a *negative* stiffness "
-    "(spring preload geometric stiffness, about -5 N/m standing), which passes unnoticed"))
-@pytest.mark.parametrize("condition", ["standing", "rolling"])
-def test_subframe_without_mounts(default, condition):
+def test_subframe_without_mounts(default):
+    """Rolling, without its four mounts the subframe hangs on the lower arms
+    held only by the destabilizing strut preload: the error names it."""
     v = _zero_bushings(default, ["subframe_front", "subframe_rear"])
     with pytest.raises(VehicleError, match="subframe"):
-        build_suspension(v, condition)
+        build_suspension(v, "rolling")
+
+
+def test_subframe_without_mounts_standing_is_unstable(default):
+    """Standing, the tires still hold the axle, but the steer mechanism then
+    has negative stiffness from the strut preload: reported, not hidden."""
+    v = _zero_bushings(default, ["subframe_front", "subframe_rear"])
+    with pytest.raises(VehicleError, match=r"negative stiffness.*bushings or joints"):
+        build_suspension(v, "standing")
 
 
 def test_degenerate_tie_rod_geometry(default):
@@ -243,8 +248,8 @@ def test_degenerate_tie_rod_geometry(default):
     outer = v["hardpoints"]["tie_rod_outer_m"]
     v["hardpoints"]["tie_rod_inner_m"] = [outer[0], outer[1], outer[2] - 0.3]
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        with pytest.raises(VehicleError, match="tie_rod_inner"):
+        warnings.simplefilter("error", RuntimeWarning)  # no division by zero on the way
+        with pytest.raises(VehicleError, match=r"hardpoints\.tie_rod_inner_m.*vertical"):
             build_suspension(v, "standing")
 
 

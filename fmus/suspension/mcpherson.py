@@ -150,6 +150,11 @@ class Suspension:
             u /= np.linalg.norm(u)
             z = np.array([0.0, 0.0, 1.0])
             a_rack = z - (z @ u) * u
+            if np.linalg.norm(a_rack) < 0.05:  # within ~3 deg of vertical
+                raise VehicleError(
+                    "hardpoints.tie_rod_inner_m -> hardpoints.tie_rod_outer_m: the tie rod "
+                    f"is (nearly) vertical (direction {np.round(u, 3).tolist()}); the inner "
+                    "universal joint needs a tie rod at least 3 deg from vertical")
             a_rack /= np.linalg.norm(a_rack)
             mdl.add_joint(Universal(f"tie_rod_inner_{side}", mk(tr, P["tie_rod_inner"]),
                                     mk("rack", P["tie_rod_inner"]), np.cross(u, a_rack), a_rack))

@@ -782,15 +782,27 @@ class Model:
         Kr = N.T @ asm.K @ N
         w, V = np.linalg.eigh(0.5 * (Kr + Kr.T))
         scale = max(1.0, np.abs(w).max())
-        zero = np.flatnonzero(np.abs(w) < 1e-9 * scale)
-        if len(zero) > mechanisms:
-            k = zero[0]
+        # A mode with zero stiffness is a free body; one with negative
+        # stiffness is a body held only by a destabilizing preload (its
+        # supports are missing too).  Up to `mechanisms` are allowed.
+        soft = np.flatnonzero(w < 1e-9 * scale)
+        if len(soft) > mechanisms:
+            # Name a free body (zero mode) first: it is the root cause.
+            zero = [i for i in soft if abs(w[i]) < 1e-9 * scale]
+            k = zero[0] if zero else soft[0]
+            bodies = ", ".join(self._bodies_of(N @ V[:, k]))
+            if w[k] < -1e-9 * scale:
+                raise MultibodyError(
+                    f"a body is not supported: {bodies} has negative stiffness "
+                    f"({w[k]:.3g} in the reduced model; only a preload holds it, "
+                    "its bushings or joints are missing or zero)")
             raise MultibodyError(
-                "a body is unconstrained (zero stiffness mode): "
-                f"{', '.join(self._bodies_of(N @ V[:, k]))} can move freely")
+                f"a body is unconstrained (zero stiffness mode): {bodies} can move freely")
 
     def _bodies_of(self, vec):
-        e = np.array([np.linalg.norm(vec[6 * b:6 * b + 6]) for b in range(len(self.bodies))])
+        # Rotations weighted by a 0.3 m arm so metres and radians compare.
+        w = np.array([1.0, 1.0, 1.0, 0.3, 0.3, 0.3])
+        e = np.array([np.linalg.norm(w * vec[6 * b:6 * b + 6]) for b in range(len(self.bodies))])
         idx = np.flatnonzero(e > 0.3 * e.max())
         return [self.bodies[b].name for b in idx]
 

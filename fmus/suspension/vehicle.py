@@ -191,9 +191,15 @@ def _flatten(d, prefix=""):
     return out
 
 
+def _range(fld):
+    op = "(" if fld.positive else "["
+    return f"{op}{fld.lo:g}, {fld.hi:g}] {fld.unit}"
+
+
 def _check_value(where, fld, v):
     def bad(msg):
-        raise VehicleError(f"{where}: {fld.key} = {v!r}: {msg}")
+        extra = "" if fld.kind == "str" or "allowed" in msg else f", allowed {_range(fld)}"
+        raise VehicleError(f"{where}: {fld.key} = {v!r}: {msg}{extra}")
 
     if fld.kind == "str":
         if not isinstance(v, str):
@@ -212,8 +218,7 @@ def _check_value(where, fld, v):
             bad("must be finite")
         lo_ok = x > fld.lo if fld.positive else x >= fld.lo
         if not lo_ok or x > fld.hi:
-            op = "(" if fld.positive else "["
-            bad(f"out of range: allowed {op}{fld.lo:g}, {fld.hi:g}] {fld.unit}")
+            bad(f"out of range: allowed {_range(fld)}")
 
 
 def validate(data, where="vehicle data"):
@@ -224,7 +229,8 @@ def validate(data, where="vehicle data"):
             raise VehicleError(f"{where}: unknown key {k!r}")
     for k, fld in SCHEMA.items():
         if k not in flat:
-            raise VehicleError(f"{where}: missing key {k!r} [{fld.unit}]")
+            raise VehicleError(f"{where}: missing key {k!r} [{fld.unit}]"
+                               + ("" if fld.kind == "str" else f", allowed {_range(fld)}"))
         _check_value(where, fld, flat[k])
     hp = data["hardpoints"]
     for a, b in (("tie_rod_inner_m", "tie_rod_outer_m"),
