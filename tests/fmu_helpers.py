@@ -59,7 +59,7 @@ class Session:
             elif t == "Boolean":
                 self.fmu.setBoolean([self.vr[k]], [bool(v)])
             else:
-                self.fmu.setString([self.vr[k]], [str(v).encode() if isinstance(v, str) else v])
+                self.fmu.setString([self.vr[k]], [v.decode() if isinstance(v, bytes) else str(v)])  # fmpy encodes
 
     def get(self, names):
         return self.fmu.getReal([self.vr[n] for n in names])

@@ -34,6 +34,15 @@ __all__ = ["TableSlave", "FmuInputError"]
 
 _KIND = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 
+#: pythonfmu 0.7 (PySlaveInstance::handle_py_exception -> cleanPyObject)
+#: releases its references to the slave class, the slave instance and its
+#: log queue on every Python exception that reaches it, without owning new
+#: ones and without forgetting the pointers.  The instance is then used (and
+#: finally released again by fmi2FreeInstance) through dangling references:
+#: a second error followed by fmi2Terminate segfaults the host.  Holding one
+#: extra reference to each per exception keeps the three objects alive.
+_PYTHONFMU_KEEPALIVE = []
+
 
 class TableSlave(Fmi2Slave):
     """pythonfmu slave driven by a declarative variable table."""
@@ -90,9 +99,11 @@ class TableSlave(Fmi2Slave):
         except FmuInputError as exc:
             if self.failed != str(exc):
                 self.log(f"{self.instance_name}: {exc}", Fmi2Status.error)
+            _PYTHONFMU_KEEPALIVE.append((self, type(self), self._get_log_queue()))
             raise
         except Exception as exc:  # noqa: BLE001 - physics failure -> fmi2Error, logged
             self.log(f"{self.instance_name}: {type(exc).__name__}: {exc}", Fmi2Status.error)
+            _PYTHONFMU_KEEPALIVE.append((self, type(self), self._get_log_queue()))
             raise
 
     # ------------------------------------------------ FMI entry points

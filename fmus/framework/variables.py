@@ -114,6 +114,8 @@ class Var:
     def range_text(self):
         if self.choices:
             return "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.kind == "Boolean":
+            return "true or false"
         lo = ("(" if self.exclusive_min else "[") + (f"{self.min:g}" if math.isfinite(self.min)
                                                      else "-inf")
         hi = (f"{self.max:g}" if math.isfinite(self.max) else "inf") + "]"

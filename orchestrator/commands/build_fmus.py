@@ -1,0 +1,43 @@
+"""``shimmy build-fmus``: build the four FMUs (Suspension, Tire, Road,
+Steering) with pythonfmu, completed modelDescription and native loader."""
+
+from __future__ import annotations
+
+from . import CliError, add_json_option, print_json
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "build-fmus", help="build Suspension.fmu, Tire.fmu, Road.fmu and Steering.fmu",
+        description="Build the FMI 2.0 co-simulation FMUs into --out. Each FMU ships its "
+                    "own copy of the physics under a package name unique to it, a "
+                    "completed modelDescription (units, dependencies, initial unknowns) "
+                    "and a native loader so that hosts without Python in the process "
+                    "can load it. Needs a C compiler (cc) on this machine.")
+    p.add_argument("--out", metavar="DIR", default="out/fmus", help="output folder (default out/fmus)")
+    p.add_argument("--only", metavar="MODEL", nargs="+", default=None,
+                   help="build only these (Suspension, Tire, Road, Steering)")
+    p.add_argument("--no-native-loader", action="store_true",
+                   help="keep pythonfmu's plain binary (works only inside Python hosts)")
+    add_json_option(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from fmus.framework.build import SPECS, BuildError, build_fmu
+
+    models = args.only or list(SPECS)
+    for m in models:
+        if m not in SPECS:
+            raise CliError(f"--only {m!r}: allowed {', '.join(SPECS)}")
+    built = []
+    for m in models:
+        try:
+            built.append(str(build_fmu(m, args.out, native_loader=not args.no_native_loader)))
+        except BuildError as exc:
+            raise CliError(f"{exc} (built so far: {', '.join(built) or 'none'})") from None
+        if not args.json:
+            print(f"built {built[-1]}")
+    if args.json:
+        print_json({"fmus": built})
+    return 0
