@@ -1,0 +1,142 @@
+"""Road FMU: ISO 8608 two-track random road and the vehicle speed profile.
+
+No inputs.  At every communication time ``t`` (the absolute time passed by
+the master: ``current_time + step_size`` after a doStep)::
+
+    s(t)      = start_distance + integral_{t_start}^{t} v dt   (closed form)
+    z_*(t)    = profile_*(s(t))
+    zdot_*(t) = dz_*/dx(s(t)) * v(t)
+
+so every output is a function of time and parameters only; the FMU state is
+the communication time (plus the experiment start time).  The road grid is
+regenerated from the seed at exitInitializationMode (and when a saved state
+with other parameters is restored).  This slave maps FMI variables to
+:mod:`.road` and nothing more.
+"""
+
+from __future__ import annotations
+
+from pythonfmu.enums import Fmi2Status
+
+from ..framework.slave import FmuInputError, TableSlave
+from ..framework.variables import Var
+from .road import COHERENCE_MODES, ROAD_CLASSES, SPEED_MODES, N_MAX, N_MIN, RoadError, \
+    RoadProfile, SpeedProfile
+
+KMH = 1.0 / 3.6
+
+VARIABLES = (
+    # ------------------------------------------------------------- outputs
+    Var("z_left", "output", "m", "Road height under the left wheel (ISO 8855 z, positive up)"),
+    Var("z_right", "output", "m", "Road height under the right wheel (ISO 8855 z, positive up)"),
+    Var("zdot_left", "output", "m/s",
+        "Time rate of the left road height, dz/dx * vehicle_speed"),
+    Var("zdot_right", "output", "m/s",
+        "Time rate of the right road height, dz/dx * vehicle_speed"),
+    Var("vehicle_speed", "output", "m/s", "Vehicle forward speed v (ISO 8855 x)"),
+    Var("vehicle_acceleration", "output", "m/s2", "Vehicle forward acceleration dv/dt"),
+    Var("distance", "output", "m",
+        "Road position s: start_distance + integral of vehicle_speed from the start time"),
+    # ---------------------------------------------------------- parameters
+    Var("road_class", "parameter", "1",
+        "ISO 8608 class (geometric-mean Gd(n0) = 16e-6 * 4^i m^3, i = 0 for A) or 'none' (flat)",
+        start="D", kind="String", choices=ROAD_CLASSES),
+    Var("seed", "parameter", "1", "Seed of the random phases (numpy default_rng)", start=0,
+        kind="Integer", min=0, max=2 ** 31 - 1),
+    Var("coherence", "parameter", "1",
+        "Left/right tracks: 'coherent' (isotropic, gamma = Omega B K1(Omega B)) or "
+        "'independent'", start="coherent", kind="String", choices=COHERENCE_MODES),
+    Var("track_width", "parameter", "m", "Track width B between left and right wheel paths",
+        start=1.5, min=0.0, max=10.0, exclusive_min=True),
+    Var("profile_length", "parameter", "m",
+        "Period L of the generated profile; the road repeats after L (keep it longer than "
+        "the distance travelled)", start=4000.0, min=1.0 / N_MIN, max=1e7),
+    Var("profile_spacing", "parameter", "m",
+        "Grid spacing of the precomputed profile (cubic Hermite in between)", start=0.05,
+        min=0.0, max=0.5 / N_MAX, exclusive_min=True),
+    Var("start_distance", "parameter", "m", "Road position s at the start time", start=0.0),
+    Var("speed_mode", "parameter", "1",
+        "'constant' (vehicle_speed = speed) or 'ramp' (v_start -> v_end at acceleration)",
+        start="constant", kind="String", choices=SPEED_MODES),
+    Var("speed", "parameter", "m/s", "Constant speed (speed_mode 'constant'); 120 km/h",
+        start=120.0 * KMH, min=0.0),
+    Var("v_start", "parameter", "m/s", "Ramp start speed (speed_mode 'ramp'); 40 km/h",
+        start=40.0 * KMH, min=0.0),
+    Var("v_end", "parameter", "m/s", "Ramp end speed, held after the ramp; 140 km/h",
+        start=140.0 * KMH, min=0.0),
+    Var("acceleration", "parameter", "m/s2",
+        "Ramp acceleration; sign of v_end - v_start (any if they are equal)", start=1.0),
+    Var("ramp_start_time", "parameter", "s",
+        "Absolute time at which the ramp starts (v_start before)", start=0.0),
+)
+
+
+class Road(TableSlave):
+    """ISO 8608 random road (two tracks) and vehicle speed profile."""
+
+    VARIABLES = VARIABLES
+    FEEDTHROUGH = False
+    DESCRIPTION = ("ISO 8608 two-track random road (classes A-H, coherent or independent "
+                   "tracks) and vehicle speed profile (constant or ramp) of shimmy-cosim")
+    #: Outputs are closed-form functions of time: the time is the state.
+    state_arrays = ("t", "t_start")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.t = 0.0
+        self.t_start = 0.0
+        self.stop_time = None
+        self.road = None
+        self.speed_profile = None
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self.t_start = float(start_time)
+        self.t = self.t_start
+        self.stop_time = None if stop_time is None else float(stop_time)
+
+    def _speed_profile(self, params):
+        return SpeedProfile(params["speed_mode"], params["speed"], params["v_start"],
+                            params["v_end"], params["acceleration"], params["ramp_start_time"],
+                            self.t_start)
+
+    def setup(self, params):
+        try:
+            self.speed_profile = self._speed_profile(params)
+            self.road = RoadProfile(params["road_class"], params["seed"],
+                                    params["profile_length"], params["profile_spacing"],
+                                    params["coherence"], params["track_width"])
+        except RoadError as exc:
+            raise FmuInputError(str(exc)) from None
+        self.t = self.t_start
+        if self.stop_time is not None and self.stop_time > self.t_start:
+            travelled = self.speed_profile.distance(self.stop_time)
+            if travelled > self.road.length:
+                self.log(f"{self.instance_name}: the vehicle travels {travelled:.6g} m by the "
+                         f"stop time, more than profile_length = {self.road.length:.6g} m: "
+                         "the road repeats (periodic profile)", Fmi2Status.warning)
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        # The saved start time may differ from this instance's: the distance
+        # origin follows the state.
+        sp = self.speed_profile
+        if sp is not None and sp.t_start != self.t_start:
+            self.speed_profile = self._speed_profile(self._setup_params)
+
+    def compute_outputs(self):
+        t = self.t
+        sp = self.speed_profile
+        v = sp.speed(t)
+        s = self.values["start_distance"] + sp.distance(t)
+        zl, zr, dl, dr = self.road.evaluate_scalar(s)
+        vals = self.values
+        vals["z_left"] = zl
+        vals["z_right"] = zr
+        vals["zdot_left"] = dl * v
+        vals["zdot_right"] = dr * v
+        vals["vehicle_speed"] = v
+        vals["vehicle_acceleration"] = sp.acceleration(t)
+        vals["distance"] = s
+
+    def advance(self, t, h):
+        self.t = t + h
