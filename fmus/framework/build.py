@@ -20,7 +20,9 @@ pythonfmu leaves out units, dependencies and InitialUnknowns, which is why
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import json
 import os
 import shutil
 import sys
@@ -36,6 +38,7 @@ from .variables import UNITS
 __all__ = ["FmuSpec", "SPECS", "build_fmu", "build_all", "BuildError", "model_description_xml"]
 
 FMUS_DIR = Path(__file__).resolve().parent.parent
+START_VALUES = "start_values.json"  # same name in slave.py
 
 
 class BuildError(RuntimeError):
@@ -178,8 +181,12 @@ def _rewrite_zip(path: Path, replace: dict, add: dict, remove=()):
     os.replace(tmp, path)
 
 
-def build_fmu(model: str, out_dir, native_loader=True) -> Path:
+def build_fmu(model: str, out_dir, native_loader=True, start_values=None) -> Path:
     """Build ``<out_dir>/<model>.fmu``; returns its path.
+
+    ``start_values`` (name -> value) replaces the start values of
+    parameters, both in the modelDescription and at run time (shipped as
+    ``start_values.json`` in the FMU's package).
 
     Raises
     ------
@@ -194,7 +201,14 @@ def build_fmu(model: str, out_dir, native_loader=True) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     cls = spec.slave_class()
+    starts = {}
+    table = {v.name: v for v in cls.VARIABLES}
+    for name, value in (start_values or {}).items():
+        if name not in table or table[name].causality != "parameter":
+            raise BuildError(f"{model}: start value for {name!r}, which is not a parameter")
+        starts[name] = table[name].check(value)
     inst = cls(instance_name="build")
+    inst.values.update(starts)
     inst._do_setup({n: inst.values[n] for n in inst.parameters})
     deps = inst.output_dependencies()
     with tempfile.TemporaryDirectory(prefix=f"shimmy_build_{spec.folder}_") as td:
@@ -202,6 +216,8 @@ def build_fmu(model: str, out_dir, native_loader=True) -> Path:
         stage = td / "stage"
         stage.mkdir()
         script, pkg = _stage(spec, stage)
+        if starts:
+            (pkg / START_VALUES).write_text(json.dumps(starts, indent=1))
         raw = td / f"{model}.fmu"
         try:
             FmuBuilder.build_FMU(script, dest=raw, project_files=[pkg],
@@ -216,7 +232,9 @@ def build_fmu(model: str, out_dir, native_loader=True) -> Path:
                 del sys.modules[name]
         with zipfile.ZipFile(raw) as z:
             md = z.read("modelDescription.xml")
-        replace = {"modelDescription.xml": model_description_xml(md, cls.VARIABLES, deps)}
+        variables = [dataclasses.replace(v, start=starts[v.name]) if v.name in starts else v
+                     for v in cls.VARIABLES]
+        replace = {"modelDescription.xml": model_description_xml(md, variables, deps)}
         add = {}
         readme = FMUS_DIR / spec.folder / "README.md"
         if readme.exists():
@@ -235,6 +253,8 @@ def build_fmu(model: str, out_dir, native_loader=True) -> Path:
     return final
 
 
-def build_all(out_dir, models=None, native_loader=True):
-    """Build every FMU (or ``models``) into ``out_dir``; returns the paths."""
-    return [build_fmu(m, out_dir, native_loader) for m in (models or SPECS)]
+def build_all(out_dir, models=None, native_loader=True, start_values=None):
+    """Build every FMU (or ``models``) into ``out_dir``; returns the paths.
+    ``start_values``: model -> (name -> value)."""
+    return [build_fmu(m, out_dir, native_loader, (start_values or {}).get(m))
+            for m in (models or SPECS)]

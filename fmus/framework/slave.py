@@ -21,7 +21,10 @@ Shipped inside every FMU: imports the standard library, numpy and pythonfmu.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import sys
 
 import numpy as np
 from pythonfmu import Fmi2Slave
@@ -44,6 +47,23 @@ _KIND = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 _PYTHONFMU_KEEPALIVE = []
 
 
+def _start_overrides(cls):
+    """Parameter start values shipped with the FMU (``start_values.json`` at
+    the root of its unique package, written by ``shimmy build-fmus
+    --vehicle``); empty when running from the source tree."""
+    module = sys.modules.get(cls.__module__)
+    if module is None or not getattr(module, "__file__", None):
+        return {}
+    pkg_root = os.path.dirname(os.path.dirname(os.path.abspath(module.__file__)))
+    path = os.path.join(pkg_root, "start_values.json")
+    if not os.path.exists(path):
+        return {}
+    with open(path) as fh:
+        data = json.load(fh)
+    table = {v.name: v for v in cls.VARIABLES}
+    return {k: table[k].check(v) for k, v in data.items() if k in table}
+
+
 class TableSlave(Fmi2Slave):
     """pythonfmu slave driven by a declarative variable table."""
 
@@ -61,6 +81,7 @@ class TableSlave(Fmi2Slave):
         check_table(self.VARIABLES)
         self.table = {v.name: v for v in self.VARIABLES}
         self.values = {v.name: v.start for v in self.VARIABLES}
+        self.values.update(_start_overrides(type(self)))
         self.inputs = [v.name for v in self.VARIABLES if v.causality == "input"]
         self.outputs = [v.name for v in self.VARIABLES if v.causality == "output"]
         self.parameters = [v.name for v in self.VARIABLES if v.causality == "parameter"]

@@ -3,13 +3,14 @@ Steering) with pythonfmu, completed modelDescription and native loader."""
 
 from __future__ import annotations
 
-from . import CliError, add_json_option, print_json
+from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
 
 
 def register(subparsers):
     p = subparsers.add_parser(
         "build-fmus", help="build Suspension.fmu, Tire.fmu, Road.fmu and Steering.fmu",
-        description="Build the FMI 2.0 co-simulation FMUs into --out. Each FMU ships its "
+        description="Build the FMI 2.0 co-simulation FMUs into --out (with --vehicle, its "
+                    "values become the parameters' start values). Each FMU ships its "
                     "own copy of the physics under a package name unique to it, a "
                     "completed modelDescription (units, dependencies, initial unknowns) "
                     "and a native loader so that hosts without Python in the process "
@@ -19,6 +20,7 @@ def register(subparsers):
                    help="build only these (Suspension, Tire, Road, Steering)")
     p.add_argument("--no-native-loader", action="store_true",
                    help="keep pythonfmu's plain binary (works only inside Python hosts)")
+    add_vehicle_option(p)
     add_json_option(p)
     p.set_defaults(func=run)
 
@@ -26,14 +28,21 @@ def register(subparsers):
 def run(args):
     from fmus.framework.build import SPECS, BuildError, build_fmu
 
+    from orchestrator.parameters import vehicle_parameters
+
     models = args.only or list(SPECS)
     for m in models:
         if m not in SPECS:
             raise CliError(f"--only {m!r}: allowed {', '.join(SPECS)}")
+    # The vehicle's values become the parameters' start values.
+    vehicle = load_vehicle_arg(args) if args.vehicle else None
     built = []
     for m in models:
+        starts = (vehicle_parameters(vehicle, SPECS[m].slave_class().VARIABLES)
+                  if vehicle is not None else None)
         try:
-            built.append(str(build_fmu(m, args.out, native_loader=not args.no_native_loader)))
+            built.append(str(build_fmu(m, args.out, native_loader=not args.no_native_loader,
+                                       start_values=starts)))
         except BuildError as exc:
             raise CliError(f"{exc} (built so far: {', '.join(built) or 'none'})") from None
         if not args.json:

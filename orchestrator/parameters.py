@@ -1,0 +1,34 @@
+"""Vehicle data set -> FMU parameter values.
+
+FMU parameters that carry vehicle data use the data set's dotted key as
+their name (vectors as ``key[1..3]``), so the mapping is by name and written
+once here; it serves ``shimmy build-fmus --vehicle`` and the SSP parameter
+bindings.
+"""
+
+from __future__ import annotations
+
+import re
+
+from fmus.suspension.vehicle import SCHEMA, get
+
+__all__ = ["vehicle_parameters"]
+
+_INDEX = re.compile(r"^(?P<key>.+)\[(?P<i>[123])\]$")
+
+
+def vehicle_parameters(vehicle, variables):
+    """Values for every parameter in ``variables`` (``Var`` objects or
+    names) whose name is a data-set key; name -> float."""
+    out = {}
+    for v in variables:
+        name = getattr(v, "name", v)
+        if getattr(v, "causality", "parameter") != "parameter":
+            continue
+        m = _INDEX.match(name)
+        key, idx = (m["key"], int(m["i"]) - 1) if m else (name, None)
+        if key not in SCHEMA or SCHEMA[key].kind == "str":
+            continue
+        value = get(vehicle, key)
+        out[name] = float(value[idx] if idx is not None else value)
+    return out

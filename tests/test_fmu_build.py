@@ -1,0 +1,75 @@
+"""Build machinery: unique shipped packages, start values from a vehicle
+file, generated READMEs up to date."""
+
+import sys
+import zipfile
+
+import pytest
+
+from fmu_helpers import Session
+from fmus.framework import docs
+from fmus.framework.build import FMUS_DIR, SPECS, BuildError, build_fmu
+from fmus.suspension.vehicle import default_vehicle
+from orchestrator.parameters import vehicle_parameters
+
+
+def test_shipped_code_has_names_unique_to_each_fmu(fmu_paths):
+    for model, path in fmu_paths.items():
+        pkg = SPECS[model].package
+        with zipfile.ZipFile(path) as z:
+            tops = {n.split("/")[1] for n in z.namelist()
+                    if n.startswith("resources/") and n.count("/") >= 2}
+        # pythonfmu itself is shared by design (same code in every FMU).
+        assert tops <= {pkg, "pythonfmu"}, (model, tops)
+
+
+def test_two_fmus_in_one_process_keep_their_own_code(fmu_paths):
+    if not {"Suspension", "Steering"} <= set(fmu_paths):
+        pytest.skip("needs Suspension and Steering")
+    a = Session(fmu_paths["Suspension"]).init()
+    b = Session(fmu_paths["Steering"]).init()
+    try:
+        for pkg in ("shimmy_fmu_suspension", "shimmy_fmu_steering"):
+            mod = sys.modules[f"{pkg}.framework.slave"]
+            assert pkg in mod.__file__
+        assert sys.modules["shimmy_fmu_suspension.framework.slave"] is not \
+            sys.modules["shimmy_fmu_steering.framework.slave"]
+    finally:
+        a.close()
+        b.close()
+
+
+def test_start_values_from_a_vehicle(tmp_path):
+    v = default_vehicle()
+    v["spring"]["rate_N_per_m"] = 35000.0
+    from fmus.suspension.fmu import Suspension
+    starts = vehicle_parameters(v, Suspension.VARIABLES)
+    assert starts["spring.rate_N_per_m"] == 35000.0
+    assert starts["hardpoints.wheel_centre_m[2]"] == v["hardpoints"]["wheel_centre_m"][1]
+    path = build_fmu("Suspension", tmp_path, start_values=starts)
+    s = Session(path)
+    try:
+        assert s.var["spring.rate_N_per_m"].start == "35000.0"
+        s.init()
+        assert s.get(["spring.rate_N_per_m"]) == [35000.0]
+    finally:
+        s.close()
+
+
+def test_bad_start_value_is_refused(tmp_path):
+    with pytest.raises(BuildError, match="not a parameter"):
+        build_fmu("Suspension", tmp_path, start_values={"x_left": 1.0})
+    with pytest.raises(ValueError, match="spring.rate_N_per_m"):
+        build_fmu("Suspension", tmp_path, start_values={"spring.rate_N_per_m": -1.0})
+
+
+@pytest.mark.parametrize("model", list(SPECS))
+def test_readme_variable_table_is_generated(model):
+    path = FMUS_DIR / SPECS[model].folder / "README.md"
+    if not path.exists():
+        pytest.skip(f"{model} has no README yet")
+    cls = SPECS[model].slave_class()
+    text = path.read_text()
+    assert docs.BEGIN in text, f"{path}: no generated variable table"
+    assert docs.render(text, cls.VARIABLES) == text, \
+        f"{path} is stale: run python -m fmus.framework.docs {model}"
