@@ -1,0 +1,1 @@
+"""Steering FMU: linear steering column driven by the rack."""

@@ -1,0 +1,375 @@
+r"""Linear steering-column model driven by the rack: plain physics (numpy and
+scipy only; shipped inside the Steering FMU, never imports pythonfmu).
+
+Topology (rack -> steering wheel)::
+
+    rack y  ==(rigid, c-factor)==  pinion  --k_i, c_c--  column J_c  --k_t--  wheel J_sw
+                                                         ^ EPS assist         |  c_sw to body
+                                                         | G * T_t            |  hands: k_h, c_h
+                                                                              |  (+ arm inertia J_h)
+
+Sign conventions (ISO 8855 axes: x forward, y left, z up)
+--------------------------------------------------------
+* Rack displacement ``y`` [m], velocity ``v`` [m/s] and the rack force ``F``
+  [N] are positive towards +y (left), as the suspension FMU's ``rack_y``,
+  ``rack_vy`` and ``F_rack``.  ``F`` is the force the steering system
+  (pinion and rack damping) exerts on the rack, so it connects directly to
+  the suspension's ``F_rack`` input.
+* Every angle (steering wheel ``theta_sw``, column ``theta_c``, pinion
+  ``theta_p``) [rad] is positive counter-clockwise as seen by the driver,
+  i.e. positive = steering left (ISO 8855 steering-wheel angle).
+* Which way the rack then moves depends on where it sits: for a rack behind
+  the front axle (tie rods behind the kingpin axis, as in the shipped BMW E90
+  data set: tie-rod outer at x = -0.2 m) a left turn moves the rack towards
+  -y (right); for a rack ahead of the axle towards +y.  Hence the pinion
+  kinematics ``theta_p = g * y`` with the signed gear ratio
+
+  .. math:: g = \sigma \, 2\pi / c \quad [\mathrm{rad/m}], \qquad
+            \sigma = -1 \text{ (rack behind the axle)}, \ +1 \text{ (ahead)},
+
+  c the c-factor [m/rev] (rack travel per pinion revolution).  The sign only
+  changes the signs of the angle and torque outputs: the rack force as a
+  function of the rack motion contains ``g**2`` and does not depend on it.
+* ``steering_torque`` [N m] is the torsion-bar torque
+  ``T_t = k_t (theta_sw - theta_c)``: positive when the wheel is twisted left
+  relative to the column, i.e. (statically) the torque the driver applies to
+  the wheel in the ISO positive (left) sense, as an EPS torque sensor reads it.
+
+Equations of motion (linear, about the straight-ahead operating point)
+--------------------------------------------------------------------
+.. math::
+
+    T_i &= k_i (g y - \theta_c) + c_c (g v - \dot\theta_c)
+        && \text{intermediate shaft + column damping, on the column} \\
+    T_t &= k_t (\theta_{sw} - \theta_c) && \text{torsion bar} \\
+    J_c \ddot\theta_c &= T_i + (1 + G) T_t && \text{EPS assist } G T_t
+        \text{ on the column} \\
+    (J_{sw} + J_h) \ddot\theta_{sw} &= -T_t - (c_{sw} + c_h) \dot\theta_{sw}
+        - k_h \theta_{sw} && \text{steering wheel, hands} \\
+    F &= -g T_i - c_r v && \text{force on the rack}
+
+with J_c, J_sw [kg m^2] column and steering-wheel inertias, k_i, k_t
+[N m/rad] intermediate-shaft and torsion-bar rates, c_c [N m s/rad] column
+damping (in parallel with the intermediate shaft), c_sw [N m s/rad]
+steering-wheel damping to the body (upper column bearings), c_r [N s/m] rack
+damping to the body, G [-] the linear EPS assist gain (assist torque
+``G * T_t`` on the column, reacting on the body), and the optional driver
+hands: arm inertia J_h [kg m^2] moving with the wheel, stiffness k_h [N m/rad]
+and damping c_h [N m s/rad] to the body.  Hands-off is
+``k_h = c_h = J_h = 0`` (the default).  ``F = -g T_i`` is the pinion torque's
+reaction through the rack gear (virtual work ``F dy = -T_i g dy``).  The
+pinion and the rack mass belong to the suspension model (rigid rack
+coupling).
+
+With the EPS gain the stiffness matrix is not symmetric, but
+``diag(1, sqrt(1 + G))`` makes it symmetric positive definite (the mass and
+damping matrices are diagonal), so the model stays stable for any G >= 0.
+
+State space
+-----------
+``x = [theta_c, theta_sw, dtheta_c, dtheta_sw]``, inputs
+``u = [rack_y, rack_vy]`` (displacement and velocity as separate inputs, as
+a co-simulation master delivers them), outputs :data:`OUTPUTS`:
+``x' = A x + B u``, ``y = C x + D u``.  Only the rack force has direct
+feedthrough (of both inputs); steering-wheel angle, rate, acceleration and
+torsion-bar torque depend on the state only (the wheel is reached through
+the torsion bar, a spring).
+
+Exact integration over a step (first-order hold)
+------------------------------------------------
+A master delivers ``y0`` and ``v0`` at the start of a step [t, t + h].  The
+consistent input over the step is the straight line ``y(tau) = y0 + v0 tau``,
+``v(tau) = v0``.  Appending ``y`` and ``v`` to the state (``y' = v``,
+``v' = 0``) makes the input part of an autonomous linear system, so
+
+.. math::
+
+    \exp\left(\begin{bmatrix} A & B_y & B_v \\ 0 & 0 & 1 \\ 0 & 0 & 0
+    \end{bmatrix} h\right) = \begin{bmatrix} \Phi & \Gamma_y & \Gamma_v \\
+    0 & 1 & h \\ 0 & 0 & 1 \end{bmatrix},
+    \qquad x_{k+1} = \Phi x_k + \Gamma_y y_0 + \Gamma_v v_0
+
+is the exact solution for that input (cached per step size).  When the rack
+really moves linearly over [t, t + h], splitting the step into h1 + h2 (the
+master then delivers y0 + v0 h1 and v0 at the split point) reproduces the
+same trajectory: the flow of an exactly integrated linear system composes,
+so the result does not depend on the master's step size.  For any other rack
+motion the only error is the piecewise-linear (tangent) input itself: for a
+sinusoid of amplitude Y and angular frequency w the displacement error is at
+most Y (w h)^2 / 2 and the velocity error at most Y w (w h); see
+:func:`foh_error_bound`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from scipy.linalg import expm
+
+__all__ = ["SteeringParameters", "SteeringParameterError", "StateSpace", "INPUTS", "OUTPUTS",
+           "STATES", "FEEDTHROUGH_STRUCTURE", "gear_ratio", "state_space",
+           "frequency_response", "foh_error_bound", "SteeringIntegrator"]
+
+#: Input names, units and meaning (the FMU uses the same names).
+INPUTS = (("rack_y", "m", "rack displacement, positive towards +y (left)"),
+          ("rack_vy", "m/s", "rack velocity, positive towards +y (left)"))
+
+#: Output names, units and meaning (the FMU uses the same names).
+OUTPUTS = (("F_rack", "N", "force of the steering system on the rack (pinion reaction + rack "
+                           "damping), positive towards +y (left)"),
+           ("steering_torque", "N.m", "torsion-bar torque k_t (theta_sw - theta_c), positive "
+                                      "left (counter-clockwise seen by the driver)"),
+           ("steering_wheel_angle", "rad", "steering-wheel angle, positive left (ISO 8855)"),
+           ("steering_wheel_rate", "rad/s", "steering-wheel angular velocity, positive left"),
+           ("steering_wheel_acceleration", "rad/s2",
+            "steering-wheel angular acceleration, positive left"))
+
+STATES = ("theta_c", "theta_sw", "dtheta_c", "dtheta_sw")
+
+#: Structural direct feedthrough (output -> inputs), valid for every
+#: parameter set: only the rack force sees the rack motion directly.
+FEEDTHROUGH_STRUCTURE = {"F_rack": ["rack_y", "rack_vy"], "steering_torque": [],
+                         "steering_wheel_angle": [], "steering_wheel_rate": [],
+                         "steering_wheel_acceleration": []}
+
+
+class SteeringParameterError(ValueError):
+    """A steering parameter is not physical (name, value and range in the
+    message)."""
+
+
+@dataclass(frozen=True)
+class SteeringParameters:
+    """Steering-column parameters (SI units; defaults: the shipped vehicle
+    data set, ``[steering]`` of ``default_vehicle.toml``, hands-off).
+
+    Attributes
+    ----------
+    wheel_inertia : float
+        Steering-wheel inertia J_sw [kg m^2], > 0.
+    column_inertia : float
+        Column inertia J_c [kg m^2] (column, EPS motor reflected), > 0.
+    torsion_bar : float
+        Torsion-bar rate k_t [N m/rad], > 0.
+    intermediate_shaft : float
+        Intermediate-shaft rate k_i [N m/rad], > 0.
+    c_factor : float
+        Rack travel per pinion revolution c [m/rev], > 0.
+    wheel_damping : float
+        Steering-wheel damping to the body c_sw [N m s/rad], >= 0.
+    column_damping : float
+        Column damping c_c [N m s/rad], in parallel with k_i, >= 0.
+    rack_damping : float
+        Rack damping to the body c_r [N s/m], >= 0.
+    eps_gain : float
+        Linear EPS assist gain G [-] (assist = G * torsion-bar torque), >= 0.
+    hand_stiffness, hand_damping, hand_inertia : float
+        Driver hands: k_h [N m/rad], c_h [N m s/rad], arm inertia J_h
+        [kg m^2], all >= 0 (0 = hands-off).
+    rack_behind_axle : bool
+        True: a left turn moves the rack towards -y (rack behind the front
+        axle, the shipped geometry); False: towards +y.
+    """
+
+    wheel_inertia: float = 0.04
+    column_inertia: float = 0.005
+    torsion_bar: float = 125.0
+    intermediate_shaft: float = 2000.0
+    c_factor: float = 0.05
+    wheel_damping: float = 0.05
+    column_damping: float = 0.05
+    rack_damping: float = 8000.0
+    eps_gain: float = 0.0
+    hand_stiffness: float = 0.0
+    hand_damping: float = 0.0
+    hand_inertia: float = 0.0
+    rack_behind_axle: bool = True
+
+    _POSITIVE = ("wheel_inertia", "column_inertia", "torsion_bar", "intermediate_shaft",
+                 "c_factor")
+
+    def __post_init__(self):
+        for f in fields(self):
+            if f.name == "rack_behind_axle":
+                continue
+            x = getattr(self, f.name)
+            if not (isinstance(x, (int, float)) and math.isfinite(x)):
+                raise SteeringParameterError(f"steering parameter {f.name} = {x!r} is not a "
+                                             "finite number")
+            if f.name in self._POSITIVE and not x > 0.0:
+                raise SteeringParameterError(f"steering parameter {f.name} = {x!r} is out of "
+                                             "range: allowed (0, inf)")
+            if x < 0.0:
+                raise SteeringParameterError(f"steering parameter {f.name} = {x!r} is out of "
+                                             "range: allowed [0, inf)")
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """Continuous state space ``x' = A x + B u``, ``y = C x + D u`` (plain
+    numpy) with the names of its states, inputs and outputs."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    states: tuple
+    inputs: tuple
+    outputs: tuple
+
+
+def gear_ratio(p: SteeringParameters) -> float:
+    """Signed pinion angle per rack displacement g = sigma 2 pi / c [rad/m]."""
+    return (-1.0 if p.rack_behind_axle else 1.0) * 2.0 * math.pi / p.c_factor
+
+
+def state_space(p: SteeringParameters | None = None) -> StateSpace:
+    """The continuous state space of the column (see the module docstring).
+
+    Parameters
+    ----------
+    p : SteeringParameters, optional
+        Default: the shipped data set, hands-off.
+
+    Returns
+    -------
+    StateSpace
+        ``A`` (4x4), ``B`` (4x2), ``C`` (5x4), ``D`` (5x2); inputs
+        ``rack_y`` [m], ``rack_vy`` [m/s]; outputs :data:`OUTPUTS`.
+    """
+    p = SteeringParameters() if p is None else p
+    g = gear_ratio(p)
+    ki, kt, cc = p.intermediate_shaft, p.torsion_bar, p.column_damping
+    jc, jw = p.column_inertia, p.wheel_inertia + p.hand_inertia
+    cw, kh, a = p.wheel_damping + p.hand_damping, p.hand_stiffness, 1.0 + p.eps_gain
+    A = np.array([[0.0, 0.0, 1.0, 0.0],
+                  [0.0, 0.0, 0.0, 1.0],
+                  [-(ki + a * kt) / jc, a * kt / jc, -cc / jc, 0.0],
+                  [kt / jw, -(kt + kh) / jw, 0.0, -cw / jw]])
+    B = np.array([[0.0, 0.0],
+                  [0.0, 0.0],
+                  [ki * g / jc, cc * g / jc],
+                  [0.0, 0.0]])
+    C = np.array([[g * ki, 0.0, g * cc, 0.0],        # F = -g T_i - c_r v
+                  [-kt, kt, 0.0, 0.0],               # T_t
+                  [0.0, 1.0, 0.0, 0.0],              # theta_sw
+                  [0.0, 0.0, 0.0, 1.0],              # dtheta_sw
+                  A[3]])                             # ddtheta_sw
+    D = np.array([[-g * g * ki, -g * g * cc - p.rack_damping],
+                  [0.0, 0.0],
+                  [0.0, 0.0],
+                  [0.0, 0.0],
+                  B[3]])
+    return StateSpace(A, B, C, D, STATES, tuple(n for n, _, _ in INPUTS),
+                      tuple(n for n, _, _ in OUTPUTS))
+
+
+def frequency_response(p: SteeringParameters | None, f_hz) -> dict:
+    r"""Analytic frequency response per unit rack displacement, from the
+    2-DOF equations in closed form (independent of :func:`state_space`).
+
+    For ``y = Y e^{j w t}`` (so ``v = j w y``), with ``s = j w``,
+    ``Z_c = J_c s^2 + c_c s + k_i + (1+G) k_t``,
+    ``Z_w = (J_sw + J_h) s^2 + (c_sw + c_h) s + k_t + k_h`` and
+    ``Delta = Z_c Z_w - (1+G) k_t^2``::
+
+        theta_c  = (k_i + c_c s) g Z_w / Delta
+        theta_sw = (k_i + c_c s) g k_t / Delta
+
+    Parameters
+    ----------
+    p : SteeringParameters or None
+        None: the defaults.
+    f_hz : float or array_like
+        Frequencies [Hz].
+
+    Returns
+    -------
+    dict
+        Output name (:data:`OUTPUTS`) -> complex array: ``F_rack`` [N/m],
+        ``steering_torque`` [N m/m], ``steering_wheel_angle`` [rad/m],
+        ``steering_wheel_rate`` [rad/s/m], ``steering_wheel_acceleration``
+        [rad/s^2/m].
+    """
+    p = SteeringParameters() if p is None else p
+    s = 2j * np.pi * np.asarray(f_hz, dtype=float)
+    g = gear_ratio(p)
+    a = 1.0 + p.eps_gain
+    kt = p.torsion_bar
+    drive = (p.intermediate_shaft + p.column_damping * s) * g
+    zc = p.column_inertia * s**2 + p.column_damping * s + p.intermediate_shaft + a * kt
+    zw = ((p.wheel_inertia + p.hand_inertia) * s**2 + (p.wheel_damping + p.hand_damping) * s
+          + kt + p.hand_stiffness)
+    delta = zc * zw - a * kt * kt
+    th_c = drive * zw / delta
+    th_w = drive * kt / delta
+    t_i = p.intermediate_shaft * (g - th_c) + p.column_damping * s * (g - th_c)
+    return {"F_rack": -g * t_i - p.rack_damping * s,
+            "steering_torque": kt * (th_w - th_c),
+            "steering_wheel_angle": th_w,
+            "steering_wheel_rate": s * th_w,
+            "steering_wheel_acceleration": s * s * th_w}
+
+
+def foh_error_bound(f_hz, h):
+    """Worst-case relative errors of the tangent input for a sinusoidal rack
+    motion of frequency ``f_hz`` [Hz] sampled every ``h`` [s]: displacement
+    ``(w h)^2 / 2`` (relative to Y) and velocity ``w h`` (relative to w Y)."""
+    wh = 2.0 * math.pi * f_hz * h
+    return 0.5 * wh * wh, wh
+
+
+class SteeringIntegrator:
+    """Exact first-order-hold integration of :func:`state_space`.
+
+    Parameters
+    ----------
+    p : SteeringParameters, optional
+
+    Attributes
+    ----------
+    ss : StateSpace
+    x : ndarray, shape (4,)
+        State ``[theta_c, theta_sw, dtheta_c, dtheta_sw]`` (starts at rest,
+        straight ahead).
+    """
+
+    def __init__(self, p: SteeringParameters | None = None):
+        self.p = SteeringParameters() if p is None else p
+        self.ss = state_space(self.p)
+        self.x = np.zeros(len(STATES))
+        self._cache = {}
+
+    def step_matrix(self, h: float) -> np.ndarray:
+        """``[Phi, Gamma_y, Gamma_v]`` (4x6) for step ``h`` [s], cached.
+
+        The rates are scaled by ``1 / w0`` (``w0`` the column's natural
+        frequency) before the matrix exponential: this balances ``A`` and
+        keeps ``expm`` accurate to ~1e-12 even for steps of many seconds
+        (unscaled: 1e-7 at 20 s)."""
+        m = self._cache.get(h)
+        if m is None:
+            n = self.ss.A.shape[0]
+            w0 = math.sqrt(-self.ss.A[2, 0])
+            S = np.array([1.0, 1.0, 1.0 / w0, 1.0 / w0])
+            E = np.zeros((n + 2, n + 2))
+            E[:n, :n] = self.ss.A * S[:, None] / S[None, :]
+            E[:n, n:] = self.ss.B * S[:, None]
+            E[n, n + 1] = 1.0           # y' = v, v' = 0
+            F = expm(E * h)[:n, :]
+            F[:, :n] *= S[None, :]
+            F /= S[:, None]
+            m = self._cache[h] = np.ascontiguousarray(F)
+        return m
+
+    def advance(self, y0: float, v0: float, h: float) -> np.ndarray:
+        """Integrate ``x`` over ``h`` [s] for ``y = y0 + v0 tau``; returns it."""
+        m = self.step_matrix(h)
+        self.x = m[:, :4] @ self.x + m[:, 4] * y0 + m[:, 5] * v0
+        return self.x
+
+    def outputs(self, y: float, v: float) -> np.ndarray:
+        """Outputs (:data:`OUTPUTS` order) for the state and inputs ``y``, ``v``."""
+        return self.ss.C @ self.x + self.ss.D[:, 0] * y + self.ss.D[:, 1] * v
