@@ -1,0 +1,2 @@
+"""Tire FMU: linear rolling tire with relaxation lengths, wheel spin and
+wheel-order excitation (unbalance, radial force variation)."""

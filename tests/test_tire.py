@@ -1,0 +1,153 @@
+"""Plain physics of the Tire FMU (fmus/tire/tire.py), no FMU involved:
+closed-form 2x2 exponential, linearize() structure and signs, defaults equal
+to the shipped vehicle file, README table up to date."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from fmus.framework.docs import render
+from fmus.framework.build import FMUS_DIR
+from fmus.suspension.vehicle import SCHEMA, default_vehicle, get
+from fmus.tire import tire
+from fmus.tire.fmu import VARIABLES, Tire
+
+
+@pytest.mark.parametrize("a,r,b,h", [
+    (43.5, 0.313, 2100.0, 1e-3),    # 120 km/h, shipped data: underdamped
+    (0.0, 0.313, 2100.0, 1e-3),     # standstill: undamped
+    (0.0, 0.313, 2100.0, 0.37),     # long step, many periods
+    (2 * math.sqrt(0.313 * 2100.0), 0.313, 2100.0, 1e-3),  # critically damped
+    (2 * math.sqrt(0.313 * 2100.0) * (1 + 1e-9), 0.313, 2100.0, 0.05),
+    (500.0, 0.313, 2100.0, 1e-3),   # overdamped
+    (500.0, 0.313, 2100.0, 2.0),    # overdamped, long step (no overflow)
+    (43.5, 0.313, 0.0, 1e-2),       # no spin stiffness
+    (1e-7, 0.3, 1e-6, 1e-4),        # tiny everything (series branch)
+])
+def test_expm2_equals_scipy_expm(a, r, b, h):
+    ref = expm(np.array([[-a, r], [-b, 0.0]]) * h)
+    got = np.array(tire.expm2(a, r, b, h)).reshape(2, 2)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14 * np.abs(ref).max())
+
+
+def test_defaults_equal_the_shipped_vehicle_file():
+    """Every parameter named like a vehicle key defaults to that key's value
+    in fmus/suspension/default_vehicle.toml (the FMU cannot import it)."""
+    vehicle = default_vehicle()
+    checked = 0
+    for name, *_ in tire.PARAMETERS:
+        key, idx = name, None
+        if name.endswith("]"):
+            key, idx = name[:-3], int(name[-2]) - 1
+        if key in SCHEMA:
+            want = get(vehicle, key)
+            want = want[idx] if idx is not None else want
+            assert tire.DEFAULTS[name] == want, name
+            checked += 1
+    assert checked == 13
+    # The keys the brief names are all there.
+    for key in ("tire.vertical_stiffness_N_per_m", "tire.longitudinal_stiffness_N_per_m",
+                "tire.lateral_stiffness_N_per_m", "tire.vertical_damping_Ns_per_m",
+                "tire.unloaded_radius_m", "tire.rolling_radius_m", "tire.wheel_load_N",
+                "tire.longitudinal_slip_stiffness_N", "tire.cornering_stiffness_N_per_rad",
+                "tire.pneumatic_trail_m", "unbalance.radius_m", "parts.wheel.inertia_kgm2[2]",
+                "parts.tire.inertia_kgm2[2]"):
+        assert key in tire.DEFAULTS
+
+
+def test_fmu_variable_table_matches_physics_tables():
+    names = [v.name for v in VARIABLES]
+    assert names == ([n for n, *_ in tire.INPUTS] + [n for n, *_ in tire.OUTPUTS]
+                     + [p[0] for p in tire.PARAMETERS])
+    assert {v.name: v.start for v in VARIABLES if v.causality == "parameter"} == tire.DEFAULTS
+
+
+def test_direct_dependencies_equal_the_d_sparsity():
+    """The declared feedthrough is the linear model's D pattern, with the
+    unbalance inputs standing for speed and acceleration."""
+    lin = tire.linearize({}, 30.0)
+    exo = set(tire.EXOGENOUS)
+    for i, out in enumerate(lin.outputs):
+        deps = set()
+        for j in np.flatnonzero(lin.D[i]):
+            name = lin.inputs[j]
+            if name in exo:
+                if name != "F_rfv":  # F_rfv depends on the wheel angle (a state) only
+                    deps |= {"speed", "acceleration"}
+            else:
+                deps.add(name)
+        assert deps == set(tire.DIRECT_DEPENDENCIES[out]), out
+    s = Tire(instance_name="t")
+    s._do_setup({n: s.values[n] for n in s.parameters})
+    assert set(s.output_dependencies()) == set(s.outputs)
+    assert "toe" not in sum(s.output_dependencies().values(), [])
+
+
+@pytest.mark.parametrize("side,s", [("left", 1.0), ("right", -1.0)])
+def test_linearize_steady_state_signs(side, s):
+    """Steady state of the linear model (-C A^-1 B + D) at speed: toe-in
+    gives an inward force C_alpha * toe, the aligning moment -t_p Fy, Mx
+    = r_l Fy; a held x offset of a freely rolling wheel carries no force."""
+    V = 120 / 3.6
+    lin = tire.linearize({"side": side}, V)
+    G = lin.D - lin.C @ np.linalg.solve(lin.A, lin.B)
+    O, I = lin.outputs.index, lin.inputs.index
+    p = tire.DEFAULTS
+    r_l = (p["tire.unloaded_radius_m"]
+           - p["tire.wheel_load_N"] / p["tire.vertical_stiffness_N_per_m"])
+    fy = G[O("Fy"), I("toe")]
+    assert fy == pytest.approx(-s * p["tire.cornering_stiffness_N_per_rad"], rel=1e-12)
+    assert G[O("Mz"), I("toe")] == pytest.approx(-p["tire.pneumatic_trail_m"] * fy, rel=1e-12)
+    assert G[O("Mx"), I("toe")] == pytest.approx(r_l * fy, rel=1e-12)
+    assert abs(G[O("Fx"), I("x_wc")]) < 1e-6 * p["tire.longitudinal_stiffness_N_per_m"]
+    assert abs(G[O("Fy"), I("y_wc")]) < 1e-6 * p["tire.lateral_stiffness_N_per_m"]
+    assert G[O("Fz"), I("z_wc")] == -p["tire.vertical_stiffness_N_per_m"]
+    # Rolling tire: every eigenvalue stable.
+    assert np.linalg.eigvals(lin.A).real.max() < 0
+
+
+def test_linearize_at_standstill_is_the_carcass():
+    lin = tire.linearize({"spin_mode": "locked"}, 0.0)
+    assert lin.states == ("q", "y_c")
+    assert np.all(np.isfinite(lin.A)) and np.all(lin.A == 0.0)
+    O, I = lin.outputs.index, lin.inputs.index
+    assert lin.D[O("Fx"), I("x_wc")] == -tire.DEFAULTS["tire.longitudinal_stiffness_N_per_m"]
+    assert lin.D[O("Fy"), I("y_wc")] == -tire.DEFAULTS["tire.lateral_stiffness_N_per_m"]
+    free = tire.linearize({}, 0.0)
+    assert np.all(np.isfinite(free.A))
+    w = np.sqrt(-np.linalg.eigvals(free.A[:2, :2]) ** 2)
+    p = tire.DEFAULTS
+    r_l = (p["tire.unloaded_radius_m"]
+           - p["tire.wheel_load_N"] / p["tire.vertical_stiffness_N_per_m"])
+    J = p["parts.wheel.inertia_kgm2[2]"] + p["parts.tire.inertia_kgm2[2]"]
+    wn = math.sqrt(p["tire.rolling_radius_m"] * r_l * p["tire.longitudinal_stiffness_N_per_m"] / J)
+    np.testing.assert_allclose(w.real, wn, rtol=1e-10)
+
+
+def test_bad_parameters_in_linearize():
+    with pytest.raises(tire.TireError, match="tire.lateral_stiffness_N_per_m"):
+        tire.linearize({"tire.lateral_stiffness_N_per_m": -1.0}, 10.0)
+    with pytest.raises(tire.TireError, match="side"):
+        tire.linearize({"side": "middle"}, 10.0)
+    with pytest.raises(tire.TireError, match="speed"):
+        tire.linearize({}, -1.0)
+    with pytest.raises(tire.TireError, match="loaded radius"):
+        tire.linearize({"tire.wheel_load_N": 2e5}, 10.0)
+
+
+def test_unbalance_excitation_closed_form():
+    """40 g at 0.19 m, 120 km/h: |F| = m r (V/r_e)^2, at f = V / (2 pi r_e)."""
+    V = 120 / 3.6
+    t = np.linspace(0, 1, 1001)
+    e = tire.unbalance_excitation({"unbalance_mass": 40.0}, t, V)
+    F = 0.040 * 0.19 * (V / 0.313) ** 2
+    np.testing.assert_allclose(np.hypot(e["F_unb_x"], e["F_unb_z"]), F, rtol=1e-13)
+    np.testing.assert_allclose(e["wheel_angle"], V * t / 0.313, rtol=1e-15)
+
+
+def test_readme_table_is_up_to_date():
+    path = FMUS_DIR / "tire" / "README.md"
+    text = path.read_text()
+    assert render(text, VARIABLES) == text, "run `python -m fmus.framework.docs Tire`"
