@@ -102,6 +102,9 @@ class TableSlave(Fmi2Slave):
         var = self.table[name]
         if var.causality == "output":
             raise FmuInputError(f"{name} is an output and cannot be set")
+        if self.initialized and var.causality == "parameter" and var.fmi_variability == "fixed":
+            raise FmuInputError(f"{name} is a fixed parameter: set it before "
+                                "exitInitializationMode (or after fmi2Reset)")
         self.values[name] = var.check(value)
 
     def p(self, name):

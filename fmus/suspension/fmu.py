@@ -40,7 +40,8 @@ def _parameter_vars():
     default = _DEFAULT_VEHICLE
     out = []
     for key, f in SCHEMA.items():
-        if f.kind == "str":
+        # Steering and unbalance data belong to other FMUs.
+        if f.kind == "str" or key.startswith(("steering.", "unbalance.")):
             continue
         desc = f"{f.doc or key} [{f.unit}] ({f.source})" if f.source else key
         common = dict(causality="parameter", unit=FMI_UNIT[f.unit], min=f.lo, max=f.hi,
@@ -72,6 +73,8 @@ class Suspension(TableSlave):
     def setup(self, params):
         vehicle = copy.deepcopy(_DEFAULT_VEHICLE)
         for key, f in SCHEMA.items():
+            if f"{key}[1]" not in params and key not in params:
+                continue  # not a parameter of this FMU: shipped default
             if f.kind == "vec3":
                 node = get(vehicle, key.rsplit(".", 1)[0])
                 node[key.rsplit(".", 1)[1]] = [params[f"{key}[{i}]"] for i in (1, 2, 3)]

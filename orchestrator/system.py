@@ -1,0 +1,153 @@
+"""In-memory description of a co-simulation system (the content of an SSP
+``SystemStructure.ssd``) and the shipped shimmy system.
+
+A :class:`System` has components (an FMU file, an instance name, parameter
+values), connections (output -> input) and a default experiment.  The SSP
+module reads and writes it; the master runs it.
+
+The shimmy system: instances ``suspension``, ``tire_left``, ``tire_right``,
+``road``, ``steering``::
+
+    road ── z, zdot, speed, acceleration ──> tire_left / tire_right
+    suspension ── wheel-centre motion, toe, camber ──> tire_left / tire_right
+    tire_* ── wheel-centre forces and moments ──> suspension
+    suspension ── rack displacement and velocity ──> steering
+    steering ── rack force ──> suspension
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = ["Component", "Connection", "Experiment", "System", "shimmy_system",
+           "SHIMMY_INSTANCES", "case_parameters"]
+
+
+@dataclass
+class Component:
+    """One FMU instance.
+
+    Attributes
+    ----------
+    name : str
+        Instance name (unique in the system).
+    source : str
+        Path of the FMU file (absolute, or relative to the SSP/SSD).
+    parameters : dict
+        Parameter name -> value (float, int, bool or str) bound at
+        initialization.
+    step_ratio : int
+        Multirate: this FMU steps once every ``step_ratio`` base steps.
+    """
+
+    name: str
+    source: str
+    parameters: dict = field(default_factory=dict)
+    step_ratio: int = 1
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``start.start_var`` (an output) drives ``end.end_var`` (an input)."""
+
+    start: str
+    start_var: str
+    end: str
+    end_var: str
+
+    def __str__(self):
+        return f"{self.start}.{self.start_var} -> {self.end}.{self.end_var}"
+
+
+@dataclass
+class Experiment:
+    """Default experiment [s]."""
+
+    start: float = 0.0
+    stop: float = 10.0
+    step: float = 1e-3
+
+
+@dataclass
+class System:
+    """Components, connections and default experiment of a co-simulation."""
+
+    name: str
+    components: list
+    connections: list
+    experiment: Experiment = field(default_factory=Experiment)
+
+    def component(self, name):
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+
+SHIMMY_INSTANCES = ("suspension", "tire_left", "tire_right", "road", "steering")
+
+
+def _shimmy_connections():
+    con = []
+    for side in ("left", "right"):
+        tire = f"tire_{side}"
+        con += [Connection("road", f"z_{side}", tire, "z_road"),
+                Connection("road", f"zdot_{side}", tire, "zdot_road"),
+                Connection("road", "vehicle_speed", tire, "speed"),
+                Connection("road", "vehicle_acceleration", tire, "acceleration")]
+        for out, inp in (("x", "x_wc"), ("y", "y_wc"), ("z", "z_wc"), ("vz", "vz_wc"),
+                         ("toe", "toe"), ("camber", "camber")):
+            con.append(Connection("suspension", f"{out}_{side}", tire, inp))
+        for f in ("Fx", "Fy", "Fz", "Mx", "My", "Mz"):
+            con.append(Connection(tire, f, "suspension", f"{f}_{side}"))
+    con += [Connection("suspension", "rack_y", "steering", "rack_y"),
+            Connection("suspension", "rack_vy", "steering", "rack_vy"),
+            Connection("steering", "F_rack", "suspension", "F_rack")]
+    return con
+
+
+def case_parameters(speed_kmh=120.0, road_class="D", unbalance_g=40.0, seed=1,
+                    unbalance_side="left"):
+    """Instance -> parameters of a shimmy case (the defaults are the main
+    job: 120 km/h, ISO 8608 class D, 40 g static unbalance on the left
+    wheel)."""
+    v = speed_kmh / 3.6
+    params = {
+        "road": {"road_class": road_class, "seed": int(seed), "speed_mode": "constant",
+                 "speed": v},
+        "tire_left": {"side": "left", "unbalance_mass": 0.0},
+        "tire_right": {"side": "right", "unbalance_mass": 0.0},
+        "suspension": {}, "steering": {},
+    }
+    params[f"tire_{unbalance_side}"]["unbalance_mass"] = unbalance_g * 1e-3
+    return params
+
+
+def shimmy_system(fmu_paths, vehicle=None, case=None, experiment=None):
+    """The shipped shimmy system.
+
+    Parameters
+    ----------
+    fmu_paths : dict
+        Model name (Suspension, Tire, Road, Steering) -> FMU path.
+    vehicle : dict, optional
+        Vehicle data set; its values are bound as parameters of every FMU
+        that declares them (by name).
+    case : dict, optional
+        Instance -> extra parameters (:func:`case_parameters`).
+    experiment : Experiment, optional
+    """
+    from .parameters import vehicle_parameters
+
+    models = {"suspension": "Suspension", "tire_left": "Tire", "tire_right": "Tire",
+              "road": "Road", "steering": "Steering"}
+    case = case_parameters() if case is None else case
+    comps = []
+    for inst in SHIMMY_INSTANCES:
+        params = {}
+        if vehicle is not None:
+            from fmus.framework.build import SPECS
+            params.update(vehicle_parameters(vehicle, SPECS[models[inst]].slave_class().VARIABLES))
+        params.update(case.get(inst, {}))
+        comps.append(Component(inst, str(fmu_paths[models[inst]]), params))
+    return System("shimmy", comps, _shimmy_connections(), experiment or Experiment())
