@@ -12,7 +12,7 @@ import re
 
 from fmus.suspension.vehicle import SCHEMA, get
 
-__all__ = ["vehicle_parameters"]
+__all__ = ["vehicle_parameters", "component_parameters"]
 
 _INDEX = re.compile(r"^(?P<key>.+)\[(?P<i>[123])\]$")
 
@@ -32,3 +32,22 @@ def vehicle_parameters(vehicle, variables):
         value = get(vehicle, key)
         out[name] = float(value[idx] if idx is not None else value)
     return out
+
+
+def component_parameters(model, vehicle=None, overrides=None):
+    """All parameter values of FMU ``model`` as the FMU would use them:
+    its start values, then the vehicle's values (by name), then
+    ``overrides``.  Used by the monolithic model so that it sees exactly
+    the co-simulation's parameters."""
+    from fmus.framework.build import SPECS
+
+    variables = SPECS[model].slave_class().VARIABLES
+    table = {v.name: v for v in variables if v.causality == "parameter"}
+    params = {n: v.start for n, v in table.items()}
+    if vehicle is not None:
+        params.update(vehicle_parameters(vehicle, variables))
+    for name, value in (overrides or {}).items():
+        if name not in table:
+            raise KeyError(f"{model} has no parameter {name!r}")
+        params[name] = table[name].check(value)
+    return params

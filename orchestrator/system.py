@@ -119,7 +119,7 @@ def case_parameters(speed_kmh=120.0, road_class="D", unbalance_g=40.0, seed=1,
         "tire_right": {"side": "right", "unbalance_mass": 0.0},
         "suspension": {}, "steering": {},
     }
-    params[f"tire_{unbalance_side}"]["unbalance_mass"] = unbalance_g * 1e-3
+    params[f"tire_{unbalance_side}"]["unbalance_mass"] = float(unbalance_g)  # [g]
     return params
 
 
