@@ -1,7 +1,6 @@
 """Taguchi arrays and ANOVA against a published worked example and
 closed-form cases."""
 
-import itertools
 import math
 
 import numpy as np
