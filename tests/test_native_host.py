@@ -1,0 +1,192 @@
+"""Issue 5, 7(b): our FMUs load and run in a host process with no Python
+inside, from a clean environment (no LD_PRELOAD, PYTHONHOME, PYTHONPATH).
+
+A small C host (tests/c_host/host.c, compiled here with the system compiler)
+dlopens the FMU's binaries/linux64/<id>.so, which is our native loader
+(fmus/framework/native). Its results must equal fmpy's in-process run of the
+same FMU (same code, same arithmetic). Negative control: the same host on
+pythonfmu's own binary fails with ``undefined symbol``.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+from types import SimpleNamespace
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+HOST_SRC = Path(__file__).resolve().parent / "c_host" / "host.c"
+CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
+INPUT = "Fx_left"
+FX = 1000.0
+STEP = 1e-3
+N_STEPS = 40
+
+
+def _fmi_headers():
+    return Path(fmpy.__file__).resolve().parent / "c-code"
+
+
+@pytest.fixture(scope="module")
+def host_exe(tmp_path_factory):
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc, "no C compiler (cc/gcc): needed for the native loader and this host"
+    exe = tmp_path_factory.mktemp("c_host") / "host"
+    subprocess.run([cc, "-O2", "-Wall", "-Werror", "-pthread", "-I", str(_fmi_headers()),
+                    str(HOST_SRC), "-o", str(exe), "-ldl"], check=True, capture_output=True,
+                   text=True)
+    return exe
+
+
+@pytest.fixture(scope="module")
+def suspension(fmu_paths, tmp_path_factory):
+    path = fmu_paths["Suspension"]
+    # a space in the folder name: the resource URI must be decoded right
+    unzip = tmp_path_factory.mktemp("native") / "unzipped FMU"
+    fmpy.extract(str(path), str(unzip))
+    md = fmpy.read_model_description(str(path))
+    mid = md.coSimulation.modelIdentifier
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    outputs = [v.name for v in md.modelVariables
+               if v.causality == "output" and v.type == "Real"]
+    assert INPUT in vr and outputs
+    return SimpleNamespace(path=path, dir=unzip, md=md, id=mid, vr=vr, outputs=outputs,
+                           loader=unzip / "binaries" / "linux64" / f"{mid}.so",
+                           inner=unzip / "binaries" / "linux64" / f"{mid}_pythonfmu.so")
+
+
+def run_host(host_exe, fmu, so, cycles=2, mode="", env=None, timeout=60):
+    args = [str(host_exe), str(so), str(fmu.dir / "resources"), fmu.md.guid,
+            str(fmu.vr[INPUT]), repr(FX), str(N_STEPS), repr(STEP),
+            ",".join(str(fmu.vr[n]) for n in fmu.outputs), str(cycles)]
+    if mode:
+        args.append(mode)
+    return subprocess.run(args, env=dict(CLEAN_ENV if env is None else env),
+                          capture_output=True, text=True, timeout=timeout, cwd="/")
+
+
+def parse(stdout, n_out):
+    """cycle -> array (N_STEPS, 1 + n_out): time and outputs."""
+    lines = stdout.strip().splitlines()
+    assert lines[0].startswith("cycle,step,time")
+    rows = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    assert rows.shape[1] == 3 + n_out
+    return {int(c): rows[rows[:, 0] == c][:, 2:] for c in np.unique(rows[:, 0])}
+
+
+def fmpy_run(fmu, fx=FX):
+    """The host's sequence, in this (Python) process through fmpy."""
+    s = FMU2Slave(guid=fmu.md.guid, unzipDirectory=str(fmu.dir), modelIdentifier=fmu.id,
+                  instanceName="fmpy")
+    s.instantiate()
+    try:
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        s.setReal([fmu.vr[INPUT]], [fx])
+        vrs = [fmu.vr[n] for n in fmu.outputs]
+        rows, t = [], 0.0
+        for k in range(1, N_STEPS + 1):
+            s.doStep(currentCommunicationPoint=t, communicationStepSize=STEP)
+            t = k * STEP
+            rows.append([t, *s.getReal(vrs)])
+        s.terminate()
+    finally:
+        s.freeInstance()
+    return np.array(rows)
+
+
+@pytest.fixture(scope="module")
+def reference(suspension):
+    return fmpy_run(suspension)
+
+
+def test_fmu_layout_and_validation(suspension):
+    assert validate_fmu(str(suspension.path)) == []
+    import pythonfmu
+    original = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64"
+                / "libpythonfmu-export.so").read_bytes()
+    assert suspension.inner.read_bytes() == original
+    assert suspension.loader.read_bytes() != original
+    with zipfile.ZipFile(suspension.path) as z:
+        names = set(z.namelist())
+        assert "documentation/host_requirements.txt" in names
+        assert f"binaries/linux64/{suspension.id}.so" in names
+
+
+@pytest.mark.parametrize("mode", ["", "reload", "threads"],
+                         ids=["same-handle", "dlclose-between", "thread-per-cycle"])
+def test_c_host_clean_env_equals_fmpy(host_exe, suspension, reference, mode):
+    """Two instantiate/free cycles in one process: with one library handle,
+    with dlclose/dlopen between them, or each in its own short-lived thread.
+    Exit code 0 also covers process exit (pythonfmu's exit-time double
+    release of its PyState used to abort here; see loader.c)."""
+    res = run_host(host_exe, suspension, suspension.loader, cycles=2, mode=mode)
+    assert res.returncode == 0, f"host failed ({res.returncode}):\n{res.stderr[-3000:]}"
+    runs = parse(res.stdout, len(suspension.outputs))
+    assert sorted(runs) == [0, 1]
+    # the input acts (the comparison is not of two rest states)
+    assert np.max(np.abs(reference[:, 1:] - fmpy_run(suspension, fx=0.0)[:, 1:])) > 0
+    for cycle, got in runs.items():
+        np.testing.assert_allclose(got[:, 0], reference[:, 0], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got[:, 1:], reference[:, 1:], rtol=1e-12, atol=1e-300,
+                                   err_msg=f"cycle {cycle}")
+    # second instantiate/free cycle in the same process: the same run again
+    np.testing.assert_array_equal(runs[1], runs[0])
+
+
+def test_plain_pythonfmu_binary_fails_in_clean_env(host_exe, suspension):
+    res = run_host(host_exe, suspension, suspension.inner, cycles=1)
+    assert res.returncode != 0
+    assert "undefined symbol" in res.stderr and "_Py" in res.stderr, res.stderr
+
+
+def test_missing_libpython_is_a_clear_error(host_exe, suspension):
+    bad = "/nonexistent/libpython-for-test.so"
+    res = run_host(host_exe, suspension, suspension.loader, cycles=1,
+                   env={**CLEAN_ENV, "SHIMMY_FMU_LIBPYTHON": bad})
+    assert res.returncode == 4, res.stderr  # fmi2Instantiate returned NULL; no crash
+    logged = [ln for ln in res.stderr.splitlines() if ln.startswith("[fmu host0 status=3")]
+    assert logged and bad in logged[0] and "SHIMMY_FMU_LIBPYTHON" in logged[0], res.stderr
+
+
+def test_fmpy_simulate_in_process(suspension):
+    res = fmpy.simulate_fmu(str(suspension.path), stop_time=0.02, output_interval=STEP,
+                            output=suspension.outputs[:3])
+    assert len(res) >= 20
+    for name in suspension.outputs[:3]:
+        assert np.all(np.isfinite(res[name]))
+
+
+SYSTEM_LIBPYTHON = Path("/usr/lib/x86_64-linux-gnu") / f"libpython{sys.version_info[0]}.{sys.version_info[1]}.so.1.0"
+
+
+@pytest.mark.skipif(not SYSTEM_LIBPYTHON.is_file()
+                    or Path(sys.base_prefix).resolve() == Path("/usr"),
+                    reason="no second (distribution) libpython of the build's version here")
+def test_override_with_another_libpython_of_the_same_version(host_exe, suspension, reference):
+    """SHIMMY_FMU_LIBPYTHON: a distribution Python (own prefix and stdlib),
+    numpy/scipy from the build's site-packages."""
+    res = run_host(host_exe, suspension, suspension.loader, cycles=1,
+                   env={**CLEAN_ENV, "SHIMMY_FMU_LIBPYTHON": str(SYSTEM_LIBPYTHON),
+                        "SHIMMY_FMU_VERBOSE": "1"})
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert f"SHIMMY_FMU_LIBPYTHON={SYSTEM_LIBPYTHON}" in res.stderr
+    got = parse(res.stdout, len(suspension.outputs))[0]
+    np.testing.assert_allclose(got[:, 1:], reference[:, 1:], rtol=1e-12, atol=1e-300)
+
+
+def test_no_compiler_is_a_build_error(monkeypatch, tmp_path):
+    from fmus.framework.build import BuildError
+    from fmus.framework.native_build import build_loader
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    with pytest.raises(BuildError, match="C compiler"):
+        build_loader("Suspension", tmp_path / "Suspension.so")
