@@ -293,10 +293,9 @@ def test_non_physical_parameter_raises_and_logs(fmu, name, value):
         ok.close()
 
 
-@pytest.mark.xfail(strict=True, reason="pythonfmu 0.7 turns every Python exception into "
-                   "fmi2Fatal (PySlaveInstance::handle_py_exception throws fatal_error); "
-                   "fmi2Error needs the native loader to map it")
 def test_bad_input_status_is_fmi2error(fmu):
+    """The slave reports the error to the native loader, which returns
+    fmi2Error (pythonfmu alone would return fmi2Fatal)."""
     s = Session(fmu).init()
     try:
         with pytest.raises(FMICallException) as exc:

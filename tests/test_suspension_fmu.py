@@ -187,3 +187,37 @@ def test_bad_parameter_is_an_error_naming_the_variable(fmu, name, value, words):
             assert w in log, log
     finally:
         s.close()
+
+
+def test_error_is_fmi2error_and_the_instance_survives(fmu):
+    """With the native loader a bad input returns fmi2Error (status 3, not
+    pythonfmu's fmi2Fatal) and the instance keeps working: the next valid
+    input and steps give the same result as a fresh instance."""
+    s = Session(fmu).init()
+    try:
+        with pytest.raises(FMICallException) as exc:
+            s.set({"Fx_left": math.inf})
+        assert exc.value.status == 3
+        s.set({"Fx_left": 1000.0})
+        for k in range(10):
+            s.fmu.doStep(k * 1e-3, 1e-3)
+        after_error = s.get(OUT)
+    finally:
+        s.close()
+    ref = _run(fmu, 1e-3, 10, {"Fx_left": 1000.0})[-1]
+    assert np.array_equal(after_error, ref)
+
+
+def test_without_native_loader_errors_are_fatal(tmp_path):
+    """Documented fallback: a plain pythonfmu binary reports fmi2Fatal
+    (status 4); the host process still survives."""
+    from fmus.framework.build import build_fmu
+    path = build_fmu("Suspension", tmp_path, native_loader=False)
+    s = Session(path).init()
+    try:
+        with pytest.raises(FMICallException) as exc:
+            s.set({"Fx_left": math.nan})
+        assert exc.value.status == 4
+        assert any("Fx_left" in m for m in s.messages)
+    finally:
+        s.close()

@@ -73,7 +73,7 @@ def _stage(spec, root: Path):
     (pkg / "__init__.py").write_text(
         f'"""{spec.model} FMU code shipped by shimmy-cosim (unique package name)."""\n')
     shutil.copytree(FMUS_DIR / "framework", pkg / "framework", ignore=shutil.ignore_patterns(
-        "__pycache__", "*.pyc", "build.py", "native_build.py"))
+        "__pycache__", "*.pyc", "build.py", "native_build.py", "native", "docs.py"))
     shutil.copytree(FMUS_DIR / spec.folder, pkg / spec.folder, ignore=_IGNORE)
     script = root / f"{spec.package}_slave.py"
     script.write_text(

@@ -47,6 +47,32 @@ _KIND = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 _PYTHONFMU_KEEPALIVE = []
 
 
+_CHANNELS = {}
+
+
+def _error_channel(slave):
+    """``shimmy_fmu_report_error`` of the FMU's native loader (see
+    ``native/loader.c``), or None when the FMU runs without it."""
+    res = getattr(slave, "resources", None)
+    if not res:
+        return None
+    if res not in _CHANNELS:
+        import ctypes
+        import platform
+        func = None
+        if platform.system() == "Linux":
+            lib = os.path.join(os.path.dirname(os.path.abspath(res)), "binaries", "linux64",
+                               f"{type(slave).__name__}.so")
+            try:
+                func = getattr(ctypes.CDLL(lib), "shimmy_fmu_report_error")
+                func.restype = None
+                func.argtypes = []
+            except (OSError, AttributeError):
+                func = None
+        _CHANNELS[res] = func
+    return _CHANNELS[res]
+
+
 def _start_overrides(cls):
     """Parameter start values shipped with the FMU (``start_values.json`` at
     the root of its unique package, written by ``shimmy build-fmus
@@ -120,13 +146,18 @@ class TableSlave(Fmi2Slave):
     def _guard(self, func, *args):
         try:
             return func(*args)
-        except FmuInputError as exc:
+        except Exception as exc:  # noqa: BLE001 - every failure -> fmi2Error, logged
+            msg = str(exc) if isinstance(exc, FmuInputError) else f"{type(exc).__name__}: {exc}"
             if self.failed != str(exc):
-                self.log(f"{self.instance_name}: {exc}", Fmi2Status.error)
-            _PYTHONFMU_KEEPALIVE.append((self, type(self), self._get_log_queue()))
-            raise
-        except Exception as exc:  # noqa: BLE001 - physics failure -> fmi2Error, logged
-            self.log(f"{self.instance_name}: {type(exc).__name__}: {exc}", Fmi2Status.error)
+                self.log(f"{self.instance_name}: {msg}", Fmi2Status.error)
+            report = _error_channel(self)
+            if report is not None:
+                # The native loader returns fmi2Error for this call; the
+                # instance stays usable (reset, terminate, free).
+                report()
+                return None
+            # No loader (plain pythonfmu binary): the exception becomes
+            # fmi2Fatal, after which pythonfmu has dropped its references.
             _PYTHONFMU_KEEPALIVE.append((self, type(self), self._get_log_queue()))
             raise
 
