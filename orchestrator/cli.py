@@ -20,7 +20,8 @@ from .commands import CliError
 __all__ = ["COMMANDS", "build_parser", "main"]
 
 #: Command modules under ``orchestrator.commands``, in --help order.
-COMMANDS = ("vehicle", "modes", "spmd", "calibrate", "build_fmus")
+COMMANDS = ("vehicle", "modes", "spmd", "calibrate", "build_fmus", "export_ssp",
+            "validate")
 
 #: Exception types reported as a one-line user error (exit status 2).
 USER_ERRORS = (VehicleError, MultibodyError, CliError)
