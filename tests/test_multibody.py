@@ -555,3 +555,19 @@ def test_unconstrained_body_is_named():
 def test_well_posed_models_pass_topology_check():
     body_on_bushing().check_topology()
     pendulum()[0].check_topology()
+
+
+@pytest.mark.parametrize("scale", [1e-9, 1e-4, 1e-2, 0.3, 1.5, 3.0])
+def test_closed_form_rotation_maps_match_scipy(scale):
+    """The closed-form log/exp maps used in the exact solver equal scipy's
+    Rotation to 1e-12 (relative for the rotation vector)."""
+    from scipy.spatial.transform import Rotation
+
+    from fmus.suspension.multibody import _expm_rot, _rotvec
+    rng = np.random.default_rng(1)
+    for _ in range(100):
+        v = rng.normal(size=3)
+        v *= scale * rng.uniform(0.5, 1.0) / np.linalg.norm(v)
+        R = Rotation.from_rotvec(v).as_matrix()
+        np.testing.assert_allclose(_expm_rot(v), R, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(_rotvec(R), v, rtol=1e-11, atol=1e-20)

@@ -76,7 +76,26 @@ def _perpendiculars(axis):
 
 
 def _rotvec(R):
-    return Rotation.from_matrix(R).as_rotvec()
+    """Rotation vector of a rotation matrix (log map), closed form; scipy
+    only near a half turn, where the closed form loses accuracy."""
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if c > 0.9999:  # small angle: theta / sin(theta) from its series
+        s2 = w @ w
+        return w * (1.0 + s2 / 6.0 + 3.0 * s2 * s2 / 40.0 + 5.0 * s2 ** 3 / 112.0)
+    if c < -0.99:
+        return Rotation.from_matrix(R).as_rotvec()
+    theta = np.arccos(c)
+    return w * (theta / np.sin(theta))
+
+
+def _expm_rot(v):
+    """Rotation matrix of a rotation vector (Rodrigues)."""
+    t = np.sqrt(v @ v)
+    K = skew(v)
+    if t < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + (np.sin(t) / t) * K + ((1.0 - np.cos(t)) / (t * t)) * K @ K
 
 
 def _jr_inv(theta):
@@ -177,7 +196,7 @@ class Configuration:
         new.r += dq[:, :3]
         for b, dpi in enumerate(dq[:, 3:]):
             if exact:
-                new.R[b] = Rotation.from_rotvec(dpi).as_matrix() @ self.R[b]
+                new.R[b] = _expm_rot(dpi) @ self.R[b]
             else:
                 A = (np.eye(3) + skew(dpi)) @ self.R[b]
                 if orthonormalize:
