@@ -21,7 +21,7 @@ __all__ = ["COMMANDS", "build_parser", "main"]
 
 #: Command modules under ``orchestrator.commands``, in --help order.
 COMMANDS = ("vehicle", "modes", "spmd", "calibrate", "build_fmus", "export_ssp",
-            "validate")
+            "validate", "transfer", "stability")
 
 #: Exception types reported as a one-line user error (exit status 2).
 USER_ERRORS = (VehicleError, MultibodyError, CliError)

@@ -17,7 +17,10 @@ in a python-control ``StateSpace`` with named signals.
 
 Signs: ISO 8855 axes; forces in global axes at the wheel centre; rack force
 and displacement positive towards +y (left); toe-in and camber top-outward
-positive on both sides; tie-rod force positive in tension.
+positive on both sides; tie-rod force positive in tension; lower-arm yaw
+(the arm's rotation about the vertical, i.e. about its front bush in the
+fore-aft transmission path) positive when the ball joint swings rearward on
+both sides.
 """
 
 from __future__ import annotations
@@ -58,6 +61,10 @@ def _signals():
              ("rack_vy", "m/s", "Rack velocity, positive towards +y (left)"),
              ("tie_rod_force_left", "N", "Axial force of the left tie rod, tension positive"),
              ("tie_rod_force_right", "N", "Axial force of the right tie rod, tension positive")]
+    # Appended last so that the earlier outputs keep their positions.
+    for s in ("left", "right"):
+        outs.append((f"lower_arm_yaw_{s}", "rad", f"Yaw of the {s} lower arm (rotation about "
+                     "the vertical axis), positive when its ball joint swings rearward"))
     return tuple(ins), tuple(outs)
 
 
@@ -74,7 +81,7 @@ def input_names():
 def output_names():
     """Output names: per side wheel-centre displacement [m] and velocity
     [m/s], toe and camber [rad], toe rate [rad/s]; rack displacement [m] and
-    velocity [m/s]; tie-rod axial forces [N]."""
+    velocity [m/s]; tie-rod axial forces [N]; lower-arm yaw per side [rad]."""
     return [n for n, _, _ in OUTPUTS]
 
 
@@ -162,6 +169,10 @@ def state_space_matrices(sus, asm=None) -> StateSpaceModel:
         # tension pulls its outer end outward along u (inner -> outer).
         u = si.tie_rod_axis
         out(-u @ lam_x[rows], -u @ lam_u[rows])
+    for s in ("left", "right"):
+        # Ball joint outboard of the bushes: +rz swings it rearward on the
+        # left, forward on the right.
+        out(_SIGN[s] * Pq[6 * sus.sides[s].lower_arm + 5])
     names = []
     for j in v_idx:
         b, c = divmod(int(j), 6)

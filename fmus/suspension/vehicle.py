@@ -142,8 +142,9 @@ def _schema():
         Field("steering.column_damping_Nms_per_rad", "float", "N m s/rad", 0.0, 1e3, EST),
         Field("steering.rack_damping_Ns_per_m", "float", "N s/m", 0.0, 1e6,
               EST + " (EPS damping, 0.5 N m s/rad at the pinion reflected to the rack), "
-              "chosen so that the hands-off linear system is stable above 30 km/h "
-              "(shimmy stability map); below that it shows the classic low-speed shimmy"),
+              "chosen so that the hands-off linear system is stable above 40 km/h "
+              "(`shimmy stability`: onset 39.4 km/h); below that it shows the classic "
+              "low-speed shimmy"),
         Field("steering.eps_assist_gain", "float", "-", 0.0, 100.0, EST,
               doc="linear EPS: assist torque = gain * torsion-bar torque (0 = off)"),
         Field("unbalance.radius_m", "float", "m", 0.0, 1.0, "physics.md (0.19 m)", positive=True,

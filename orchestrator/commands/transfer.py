@@ -1,0 +1,106 @@
+"""``shimmy transfer``: frequency response from the wheel longitudinal
+force to the steering torque and along the transmission path (knuckle
+fore-aft, lower-arm yaw, tie-rod forces, rack force), with the steering
+torque split into left and right tie-rod contributions."""
+
+from __future__ import annotations
+
+import math
+import os
+
+from . import (CliError, add_json_option, add_vehicle_option, load_vehicle_arg,
+               positive_int, print_json)
+
+DEFAULT_OUT = os.path.join("out", "transfer")
+
+
+def _errors():
+    from ..transfer import TransferError
+    return (TransferError,)
+
+
+ERRORS = _errors()
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "transfer", help="transfer paths: wheel longitudinal force -> steering torque "
+                         "(peak table, Bode PNG)",
+        description="Frequency response of the assembled linear system (rolling "
+                    "suspension, linearized tires, steering column; python-control) from "
+                    "an external longitudinal force at the wheel centre to the steering "
+                    "(torsion-bar) torque, for the inputs left, right, in_phase (equal "
+                    "forces) and anti_phase (left +F, right -F); also the path variables "
+                    "(knuckle fore-aft motion, lower-arm yaw, tie-rod forces, rack force) "
+                    "and the split of the steering torque into left and right tie-rod "
+                    "contributions. Prints the peak (frequency, magnitude, phase) of each "
+                    "path and writes a Bode PNG.")
+    add_vehicle_option(p)
+    p.add_argument("--speed-kmh", metavar="V", type=float, default=120.0,
+                   help="vehicle speed [km/h], > 0 (default 120)")
+    p.add_argument("--fmin", metavar="HZ", type=float, default=1.0,
+                   help="lowest frequency [Hz], >= 0 (default 1)")
+    p.add_argument("--fmax", metavar="HZ", type=float, default=50.0,
+                   help="highest frequency [Hz], > fmin (default 50)")
+    p.add_argument("--points", metavar="N", type=positive_int, default=2000,
+                   help="number of frequencies, linearly spaced (default 2000)")
+    add_json_option(p)
+    p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
+                   help=f"folder for the PNGs (default: {DEFAULT_OUT})")
+    p.add_argument("--no-plots", action="store_true", help="do not write PNGs")
+    p.set_defaults(func=run)
+
+
+def _finite(x):
+    return x == x and not math.isinf(x)
+
+
+def check_args(args):
+    v = args.speed_kmh
+    if not (_finite(v) and v > 0):
+        raise CliError(f"--speed-kmh {v!r}: allowed a finite speed > 0 km/h")
+    if not (_finite(args.fmin) and args.fmin >= 0):
+        raise CliError(f"--fmin {args.fmin!r}: allowed a finite frequency >= 0 Hz")
+    if not (_finite(args.fmax) and args.fmax > args.fmin):
+        raise CliError(f"--fmax {args.fmax!r}: allowed a finite frequency > --fmin "
+                       f"({args.fmin!r} Hz)")
+
+
+def run(args):
+    import numpy as np
+
+    from .. import transfer
+
+    check_args(args)
+    vehicle = load_vehicle_arg(args)
+    f = np.linspace(args.fmin, args.fmax, args.points)
+    res = transfer.transfer_paths(vehicle, args.speed_kmh, f)
+    pngs = []
+    if not args.no_plots:
+        name = vehicle["vehicle"]["name"]
+        pngs.append(transfer.bode_png(res, os.path.join(args.out, "transfer_bode.png"),
+                                      vehicle_name=name))
+        pngs.append(transfer.paths_png(res, os.path.join(args.out, "transfer_paths.png"),
+                                       vehicle_name=name))
+    if args.json:
+        print_json({"vehicle": args.vehicle or "default", "speed_kmh": args.speed_kmh,
+                    "frequency_range_hz": [args.fmin, args.fmax], "points": args.points,
+                    "split_residual": res["split_residual"], "paths": res["peaks"],
+                    "png": pngs})
+        return 0
+    print(f"{vehicle['vehicle']['name']} ({args.vehicle or 'shipped default'}), "
+          f"{args.speed_kmh:g} km/h, {args.fmin:g}-{args.fmax:g} Hz ({args.points} points)")
+    print("input force: external Fx at the wheel centre (left, right, in_phase = both, "
+          "anti_phase = left +F / right -F)")
+    print()
+    print(f"{'input':<10}  {'output':<40}  {'peak [Hz]':>9}  {'|H|':>10}  {'phase':>7}  unit")
+    for r in res["peaks"]:
+        edge = "  (band edge)" if r["at_band_edge"] else ""
+        print(f"{r['input']:<10}  {r['output']:<40}  {r['peak_frequency_hz']:>9.2f}  "
+              f"{r['peak_magnitude']:>10.4g}  {r['peak_phase_deg']:>7.1f}  {r['unit']}{edge}")
+    print()
+    print(f"tie-rod split: |T_left + T_right - T| <= {res['split_residual']:.1e} of the "
+          "largest part")
+    for p in pngs:
+        print(f"wrote {p}")
+    return 0
