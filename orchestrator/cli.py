@@ -20,7 +20,7 @@ from .commands import CliError
 __all__ = ["COMMANDS", "build_parser", "main"]
 
 #: Command modules under ``orchestrator.commands``, in --help order.
-COMMANDS = ("vehicle", "modes", "spmd", "calibrate", "build_fmus", "export_ssp",
+COMMANDS = ("run", "vehicle", "modes", "spmd", "calibrate", "build_fmus", "export_ssp",
             "validate", "transfer", "stability")
 
 #: Exception types reported as a one-line user error (exit status 2).

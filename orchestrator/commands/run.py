@@ -1,0 +1,372 @@
+"""``shimmy run``: the main job -- co-simulate a shimmy case (or any SSP
+system) and summarize the steering-wheel vibration."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+
+from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
+from ..master import (ALGORITHMS, DEFAULT_ALGORITHM, DEFAULT_EXTRAPOLATION, EXTRAPOLATIONS,
+                      MasterError)
+from ..monolithic import MonolithicError
+
+ERRORS = (MasterError, MonolithicError)
+
+DEFAULT_OUT = os.path.join("out", "run")
+BAND_HZ = (13.0, 18.0)
+ROAD_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H", "none")
+
+#: Recorded outputs of the shipped system (the monolithic model has all of them).
+_STEERING = ("F_rack", "steering_torque", "steering_wheel_angle", "steering_wheel_rate",
+             "steering_wheel_acceleration")
+_TIRE = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+ACCEL = "steering.steering_wheel_acceleration"
+TORQUE = "steering.steering_torque"
+
+
+def _number(option, low=None, low_open=False, high=None):
+    """argparse type: a finite float in range; the error names the range
+    (argparse adds the option name)."""
+    def parse(text):
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        rng = []
+        if low is not None:
+            rng.append(f"{'>' if low_open else '>='} {low:g}")
+        if high is not None:
+            rng.append(f"<= {high:g}")
+        allowed = "allowed finite" + (", " + " and ".join(rng) if rng else "")
+        if not math.isfinite(x) or (low is not None and (x <= low if low_open else x < low)) \
+                or (high is not None and x > high):
+            raise argparse.ArgumentTypeError(f"{text} is out of range: {allowed}")
+        return x
+    parse.__name__ = option
+    return parse
+
+
+def _seed(text):
+    try:
+        x = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= x <= 2 ** 31 - 1:
+        raise argparse.ArgumentTypeError(f"{x} is out of range: allowed 0 .. 2147483647")
+    return x
+
+
+def _road_class(text):
+    for c in ROAD_CLASSES:
+        if text.lower() == c.lower():
+            return c
+    raise argparse.ArgumentTypeError(f"{text!r} is not allowed: one of "
+                                     f"{', '.join(ROAD_CLASSES)} (ISO 8608)")
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "run", help="the main job: co-simulate a shimmy case, summary + CSV + PNGs",
+        description="Co-simulate the shipped shimmy system (suspension, two tires, road, "
+                    "steering FMUs) at a constant speed on an ISO 8608 random road with a "
+                    "static wheel unbalance, and summarize the steering-wheel vibration: "
+                    "rotational acceleration RMS in the 13-18 Hz band, dominant "
+                    "frequency, steering-torque RMS. Writes results.csv (FMI cross-check "
+                    "form), summary.json, time.png and spectrum.png into --out. FMUs are "
+                    "built on first use and cached (SHIMMY_CACHE_DIR). Exit status: 0 "
+                    "complete, 1 an FMU failed (results so far written, marked "
+                    "incomplete), 2 a bad option value.")
+    add_vehicle_option(p)
+    p.add_argument("--speed-kmh", type=_number("speed", 0.0), default=120.0,
+                   help="constant vehicle speed [km/h] (the hands-off system shimmies "
+                        "below about 30 km/h; default 120)")
+    p.add_argument("--road-class", type=_road_class, default="D",
+                   help="ISO 8608 road class A-H, or 'none' (flat); default D")
+    p.add_argument("--unbalance-g", type=_number("unbalance", 0.0), default=40.0,
+                   help="static unbalance on the left wheel [g] (default 40)")
+    p.add_argument("--seed", type=_seed, default=1, help="road random seed (default 1)")
+    p.add_argument("--stop-time", type=_number("time", 0.0, True), default=None,
+                   help="simulated time [s] (default 10; with --system: its default "
+                        "experiment)")
+    p.add_argument("--step", type=_number("step", 0.0, True, 1.0), default=None,
+                   help="communication step [s] (default 0.001; with --system: its "
+                        "default experiment)")
+    p.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM,
+                   help=f"master algorithm (default {DEFAULT_ALGORITHM})")
+    p.add_argument("--extrapolation", choices=EXTRAPOLATIONS, default=DEFAULT_EXTRAPOLATION,
+                   help="polynomial extrapolation of the coupling inputs (default "
+                        f"{DEFAULT_EXTRAPOLATION})")
+    p.add_argument("--system", metavar="FILE.ssp", default=None,
+                   help="run this SSP/SSD system instead of the shipped one (its own "
+                        "parameters and default experiment; the case options do not "
+                        "apply; generic outputs only)")
+    p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
+    p.add_argument("--monolithic", action="store_true",
+                   help="simulate the monolithic LTI reference instead (same CSV columns)")
+    p.add_argument("--fmu-dir", metavar="DIR", default=None,
+                   help="use the pre-built FMUs in DIR (Suspension.fmu, Tire.fmu, Road.fmu, "
+                        "Steering.fmu) instead of the cache")
+    p.add_argument("--progress", action="store_true", help="progress bar on stderr")
+    p.add_argument("--no-plots", action="store_true", help="write no PNGs")
+    add_json_option(p)
+    p.set_defaults(func=run)
+
+
+# ----------------------------------------------------------------- metrics
+def band_metrics(t, accel, torque=None, band=BAND_HZ):
+    """Steering-wheel vibration metrics.
+
+    Method: Welch power spectral density of the steering-wheel rotational
+    acceleration (Hann window, segments of ``min(N, 2 s)`` i.e. 0.5 Hz
+    resolution, 50 % overlap, mean removed, one-sided); the band RMS is the
+    square root of the PSD integrated (rectangle rule) over
+    ``band[0] <= f <= band[1]``; the dominant frequency is the PSD peak
+    above 1 Hz.  The torque RMS is over the whole record, mean included.
+    """
+    import numpy as np
+    from scipy.signal import welch
+
+    out = {"band_hz": list(band), "accel_band_rms_rad_s2": None, "dominant_frequency_hz": None,
+           "accel_rms_rad_s2": None, "steering_torque_rms_Nm": None, "psd": None}
+    if torque is not None and len(torque):
+        out["steering_torque_rms_Nm"] = float(np.sqrt(np.mean(np.square(torque))))
+    if accel is None or len(t) < 4:
+        return out
+    dt = float(t[1] - t[0])
+    nper = int(min(len(accel), round(2.0 / dt)))
+    f, P = welch(accel, fs=1.0 / dt, window="hann", nperseg=nper, noverlap=nper // 2,
+                 detrend="constant", scaling="density")
+    df = f[1] - f[0]
+    m = (f >= band[0]) & (f <= band[1])
+    out["accel_band_rms_rad_s2"] = float(np.sqrt(np.sum(P[m]) * df))
+    out["accel_rms_rad_s2"] = float(np.sqrt(np.mean(np.square(accel))))
+    hi = f > 1.0
+    if np.any(hi) and np.any(P[hi] > 0):
+        out["dominant_frequency_hz"] = float(f[hi][np.argmax(P[hi])])
+    out["psd"] = (f, P)
+    return out
+
+
+def _plots(out_dir, t, cols, data, metrics, title):
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from ..plots import save_figure
+
+    idx = {c: j for j, c in enumerate(cols)}
+    wanted = [c for c in (TORQUE, ACCEL, "suspension.x_left", "suspension.rack_y")
+              if c in idx] or list(cols[:4])
+    fig = Figure(figsize=(10, 2.2 * max(len(wanted), 1) + 0.8))
+    for k, c in enumerate(wanted, start=1):
+        ax = fig.add_subplot(len(wanted), 1, k)
+        ax.plot(t, data[:, idx[c]], lw=0.7, color="tab:blue")
+        ax.set_ylabel(c, fontsize=8)
+        ax.grid(True, lw=0.3)
+        ax.tick_params(labelsize=7)
+        if k == len(wanted):
+            ax.set_xlabel("time [s]")
+    fig.suptitle(title, fontsize=11, x=0.02, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    paths = {"time_png": save_figure(fig, os.path.join(out_dir, "time.png"))}
+
+    psd = metrics.get("psd")
+    if psd is None and len(t) > 4 and wanted:
+        from scipy.signal import welch
+        dt = float(t[1] - t[0])
+        x = data[:, idx[wanted[0]]]
+        n = int(min(len(x), round(2.0 / dt)))
+        psd = welch(x, fs=1.0 / dt, nperseg=n, noverlap=n // 2)
+        name = wanted[0]
+    else:
+        name = ACCEL
+    fig = Figure(figsize=(10, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    if psd is not None:
+        f, P = psd
+        ax.semilogy(f[1:], np.maximum(P[1:], 1e-300), lw=0.8, color="tab:blue")
+        ax.set_xlim(0, min(100.0, f[-1]))
+        if name == ACCEL:
+            ax.axvspan(*BAND_HZ, color="tab:orange", alpha=0.2,
+                       label=f"{BAND_HZ[0]:g}-{BAND_HZ[1]:g} Hz band")
+            ax.legend(fontsize=8, frameon=False)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel(f"PSD of {name}", fontsize=8)
+    ax.grid(True, which="both", lw=0.3)
+    sub = ""
+    if metrics.get("accel_band_rms_rad_s2") is not None:
+        sub = (f" - band RMS {metrics['accel_band_rms_rad_s2']:.4g} rad/s2, dominant "
+               f"{metrics['dominant_frequency_hz']:.3g} Hz")
+    ax.set_title(title + sub, fontsize=10, loc="left")
+    fig.tight_layout()
+    paths["spectrum_png"] = save_figure(fig, os.path.join(out_dir, "spectrum.png"))
+    return paths
+
+
+# --------------------------------------------------------------------- run
+def _fmu_paths(args):
+    from pathlib import Path
+
+    if args.fmu_dir:
+        d = Path(args.fmu_dir)
+        paths = {m: d / f"{m}.fmu" for m in ("Suspension", "Tire", "Road", "Steering")}
+        missing = [str(p) for p in paths.values() if not p.exists()]
+        if missing:
+            raise CliError(f"--fmu-dir {args.fmu_dir}: missing {', '.join(missing)}")
+        return paths
+    from ..fmu_cache import ensure_fmus
+    return ensure_fmus(log=lambda msg: print(f"shimmy: {msg}", file=sys.stderr))
+
+
+def shimmy_outputs(system):
+    """The recorded outputs of the shipped system."""
+    import fmpy
+
+    sus = system.component("suspension").source
+    md = fmpy.read_model_description(str(sus))
+    sus_out = [v.name for v in md.modelVariables if v.causality == "output"]
+    return ([f"steering.{o}" for o in _STEERING] + [f"suspension.{o}" for o in sus_out]
+            + [f"tire_{s}.{o}" for s in ("left", "right") for o in _TIRE])
+
+
+def run(args):
+    import tempfile
+
+    import numpy as np
+
+    from ..master import Master, Result
+    from ..system import Experiment, case_parameters, shimmy_system
+
+    if args.system and args.monolithic:
+        raise CliError("--monolithic applies to the shipped system, not to --system")
+    vehicle = load_vehicle_arg(args)
+    tmp = None
+    try:
+        if args.system:
+            from .. import ssp
+            if not os.path.exists(args.system):
+                raise CliError(f"--system {args.system}: no such file")
+            tmp = tempfile.mkdtemp(prefix="shimmy-ssp-")
+            try:
+                system = ssp.read_system(args.system, extract_dir=tmp)
+            except ssp.SspError as exc:
+                raise CliError(f"--system {args.system}: {exc}") from None
+            exp = system.experiment
+            step = exp.step if args.step is None else args.step
+            stop = exp.stop if args.stop_time is None else args.stop_time
+            system.experiment = Experiment(exp.start, stop, step)
+            outputs, case = None, None
+            title = f"{system.name} ({os.path.basename(args.system)})"
+        else:
+            args.step = 1e-3 if args.step is None else args.step
+            args.stop_time = 10.0 if args.stop_time is None else args.stop_time
+            case = case_parameters(args.speed_kmh, args.road_class, args.unbalance_g, args.seed)
+            paths = None if args.monolithic else _fmu_paths(args)
+            exp = Experiment(0.0, args.stop_time, args.step)
+            if args.monolithic:
+                system = None
+            else:
+                system = shimmy_system(paths, vehicle, case, exp)
+                outputs = shimmy_outputs(system)
+            title = (f"{args.speed_kmh:g} km/h, ISO {args.road_class}, "
+                     f"{args.unbalance_g:g} g unbalance")
+
+        if args.monolithic:
+            import time as _t
+
+            from .. import monolithic
+            n = args.stop_time / args.step
+            if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
+                raise CliError(f"--stop-time {args.stop_time:g} must be a positive multiple "
+                               f"of --step {args.step:g}")
+            outputs = _monolithic_outputs()
+            t0 = _t.perf_counter()
+            t, y = monolithic.simulate(vehicle, case, stop_time=args.stop_time, step=args.step,
+                                       outputs=outputs)
+            wall = _t.perf_counter() - t0
+            data = np.column_stack([y[c] for c in outputs])
+            res = Result(t, outputs, data, True, None,
+                         {"system": "shimmy (monolithic LTI reference)",
+                          "algorithm": "monolithic", "extrapolation": None,
+                          "step": args.step, "start_time": 0.0, "stop_time": float(t[-1]),
+                          "wall_time_s": wall,
+                          "real_time_factor": float(t[-1]) / wall if wall > 0 else None})
+            title = "monolithic: " + title
+        else:
+            m = Master(system, algorithm=args.algorithm, extrapolation=args.extrapolation,
+                       outputs=outputs)
+            res = m.run(progress=args.progress)
+    finally:
+        if tmp:
+            import shutil
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    cols = res.columns
+    accel = res[ACCEL] if ACCEL in cols else None
+    torque = res[TORQUE] if TORQUE in cols else None
+    metrics = band_metrics(res.time, accel, torque)
+    psd = metrics.pop("psd")
+    extra = {"case": None if case is None else {
+        "speed_kmh": args.speed_kmh, "road_class": args.road_class,
+        "unbalance_g": args.unbalance_g, "seed": args.seed,
+        "vehicle": args.vehicle or "shipped default"},
+        "metrics": metrics, "metrics_method": band_metrics.__doc__.split("Method: ")[1]
+        .split("\n\n")[0].replace("\n", " ").replace("    ", " ").strip()}
+    if system is not None and args.system:
+        extra["ssp"] = os.path.abspath(args.system)
+    os.makedirs(args.out, exist_ok=True)
+    files = {}
+    if not args.no_plots and len(res.time) > 1:
+        files.update(_plots(args.out, res.time, cols, res.data, dict(metrics, psd=psd), title))
+    extra["files"] = files
+    written = res.write(args.out, extra=extra)
+    files.update(written)
+    summary = res.summary(extra)
+    summary["files"] = files
+
+    if args.json:
+        print_json(summary)
+    else:
+        _print_summary(summary, res, title)
+    if not res.complete:
+        if args.json:
+            print(f"shimmy: run incomplete: {res.failure}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _monolithic_outputs():
+    from fmus.suspension.statespace import OUTPUTS as SUS_OUT
+
+    sus = [n for n, *_ in SUS_OUT]
+    return ([f"steering.{o}" for o in _STEERING] + [f"suspension.{o}" for o in sus]
+            + [f"tire_{s}.{o}" for s in ("left", "right") for o in _TIRE])
+
+
+def _print_summary(s, res, title):
+    m = s["metrics"]
+    print(f"shimmy run: {title}")
+    alg = s.get("algorithm")
+    if alg == "monolithic":
+        print("scheme: monolithic LTI reference (python-control forced_response)")
+    else:
+        print(f"scheme: {alg}, extrapolation {s.get('extrapolation')}, step "
+              f"{1e3 * s['step']:g} ms, order {' -> '.join(s.get('order', []))}")
+    rtf = s.get("real_time_factor")
+    print(f"simulated {s['end_time'] if s['end_time'] is not None else 0:g} s in "
+          f"{s['wall_time_s']:.2f} s wall" + (f" (real-time factor {rtf:.3g})" if rtf else ""))
+    if m["accel_band_rms_rad_s2"] is not None:
+        print(f"steering-wheel acceleration RMS {m['band_hz'][0]:g}-{m['band_hz'][1]:g} Hz: "
+              f"{m['accel_band_rms_rad_s2']:.4g} rad/s2 (total {m['accel_rms_rad_s2']:.4g})")
+        print(f"dominant frequency: {m['dominant_frequency_hz']:.3g} Hz")
+    if m["steering_torque_rms_Nm"] is not None:
+        print(f"steering-torque RMS: {m['steering_torque_rms_Nm']:.4g} N m")
+    if m["accel_band_rms_rad_s2"] is None and m["steering_torque_rms_Nm"] is None:
+        print(f"{len(res.columns)} outputs recorded ({len(res.time)} rows)")
+    if not res.complete:
+        print(f"INCOMPLETE: {res.failure}")
+    for k in ("csv", "summary", "time_png", "spectrum_png"):
+        if k in s["files"]:
+            print(f"{k}: {s['files'][k]}")

@@ -1,0 +1,68 @@
+"""Cross-engine check (issue 6, section 7): libcosim, an independent C++
+engine, runs the exported .ssp unchanged, and its steering torque equals the
+orchestrator's ``--algorithm jacobi --extrapolation none`` run of the same
+SSP at the same step (libcosim's fixed-step algorithm is that Jacobi scheme).
+
+The step is 0.1 ms: plain Jacobi (either engine) of the shipped system
+diverges within 0.1-0.5 s at 1 ms and 0.5 ms, so a comparison there would
+compare two blow-ups."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.ssp import read_system, write_ssp
+from orchestrator.system import Experiment, case_parameters, shimmy_system
+
+master = pytest.importorskip("orchestrator.master")
+pytest.importorskip("libcosimpy")
+
+H = 1e-4
+N = 1000  # 0.1 s
+MODELS = ("Suspension", "Tire", "Road", "Steering")
+
+
+@pytest.fixture(scope="module")
+def ssp(fmu_paths, tmp_path_factory):
+    if not all(m in fmu_paths for m in MODELS):
+        pytest.skip("not every FMU is built")
+    from fmus.suspension.vehicle import load_vehicle
+
+    s = shimmy_system({m: str(Path(fmu_paths[m]).resolve()) for m in MODELS},
+                      load_vehicle(None), case_parameters(), Experiment(0.0, N * H, H))
+    return write_ssp(s, tmp_path_factory.mktemp("xengine") / "shimmy.ssp")
+
+
+def _libcosim_torque(path):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    ex = CosimExecution.from_ssp_file(str(path))  # step: the SSP's osp annotation
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    idx = ex.slave_index_from_instance_name("steering")
+    vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}["steering_torque"]
+    out = np.empty(N)
+    for k in range(N):
+        assert ex.step(1)
+        out[k] = obs.last_real_values(idx, [vr])[0]
+    assert ex.status().current_time == round(N * H * 1e9)
+    return out
+
+
+def test_libcosim_equals_orchestrator_jacobi(ssp, tmp_path):
+    system = read_system(ssp, extract_dir=tmp_path)
+    res = master.simulate(system, algorithm="jacobi", extrapolation="none",
+                          outputs=["steering.steering_torque"])
+    ours = np.asarray(res["steering.steering_torque"])
+    assert len(ours) == N + 1 and res.time[-1] == pytest.approx(N * H)
+    theirs = _libcosim_torque(ssp)
+    ours = ours[1:]  # libcosim's values after each step: t = h, 2h, ..., N h
+    scale = np.max(np.abs(ours))
+    assert scale > 1e-3  # a real signal, not two zero runs
+    err = np.max(np.abs(theirs - ours)) / scale
+    print(f"libcosim vs orchestrator jacobi: max relative deviation {err:.2e}")
+    assert err <= 1e-6, f"max relative deviation {err:.2e}"

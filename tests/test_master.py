@@ -1,0 +1,231 @@
+"""The co-simulation master (orchestrator.master) through the built FMUs:
+accuracy against the monolithic LTI reference, convergence, Jacobi against
+a hand-written loop, failures, files."""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from fmu_helpers import Session
+from orchestrator import monolithic
+from orchestrator.master import (DEFAULT_ALGORITHM, DEFAULT_EXTRAPOLATION, Master, MasterError,
+                                 gauss_seidel_order, simulate)
+from orchestrator.system import Component, Connection, Experiment, System, case_parameters, \
+    shimmy_system
+
+TORQUE, XL = "steering.steering_torque", "suspension.x_left"
+CASE = case_parameters(120.0, "D", 40.0, 1)
+
+
+def rel_rms(a, b):
+    return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b ** 2)))
+
+
+def _run(fmu_paths, T, h, **kw):
+    system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, T, h))
+    return Master(system, outputs=[TORQUE, XL], **kw).run()
+
+
+@pytest.fixture(scope="module")
+def reference_10s():
+    return {h: monolithic.simulate(None, CASE, stop_time=10.0, step=h, outputs=[TORQUE, XL])
+            for h in (1e-3, 5e-4)}
+
+
+def test_default_scheme_matches_monolithic(fmu_paths, reference_10s):
+    """The issue's case: 120 km/h, ISO D, 40 g, 10 s, default scheme.
+
+    Measured (benchmarks/accuracy_table.py): suspension.x_left 0.08 % at
+    1 ms; steering.steering_torque 1.80 % at 1 ms and 0.44 % at 0.5 ms.  The
+    torque is limited by the intermediate shaft (2000 N m/rad, 3.2e7 N/m at
+    the rack) that couples the Suspension's rack to the Steering's pinion
+    across the FMU boundary, explicitly: the 1 % torque target needs 0.5 ms
+    (see the master's module docstring)."""
+    t, ref = reference_10s[1e-3]
+    res = _run(fmu_paths, 10.0, 1e-3)
+    assert res.complete
+    assert np.allclose(res.time, t, rtol=0, atol=1e-12)
+    e_x = rel_rms(res[XL], ref[XL])
+    e_t = rel_rms(res[TORQUE], ref[TORQUE])
+    print(f"default scheme at 1 ms: x_left {100 * e_x:.3f} %, torque {100 * e_t:.3f} %")
+    assert e_x <= 0.01
+    assert e_t <= 0.025  # regression bound of the measured 1.8 %
+    t, ref = reference_10s[5e-4]
+    res = _run(fmu_paths, 10.0, 5e-4)
+    e_t = rel_rms(res[TORQUE], ref[TORQUE])
+    print(f"default scheme at 0.5 ms: torque {100 * e_t:.3f} %")
+    assert rel_rms(res[XL], ref[XL]) <= 0.01
+    assert e_t <= 0.01
+
+
+def test_default_scheme_converges_second_order(fmu_paths):
+    """Reduced convergence check (the full table is the benchmark script):
+    2 s at 1 and 0.5 ms."""
+    errs = []
+    for h in (1e-3, 5e-4):
+        _, ref = monolithic.simulate(None, CASE, stop_time=2.0, step=h, outputs=[TORQUE])
+        errs.append(rel_rms(_run(fmu_paths, 2.0, h)[TORQUE], ref[TORQUE]))
+    order = math.log(errs[0] / errs[1]) / math.log(2.0)
+    print(f"torque error {errs}, order {order:.2f}")
+    assert order >= 1.5
+
+
+def test_grid_is_integer_and_recording_interval(fmu_paths):
+    system = shimmy_system(fmu_paths, None, CASE, Experiment(0.3, 0.6, 1e-3))
+    res = Master(system, outputs=[TORQUE], output_interval=5e-3).run()
+    assert len(res.time) == 61
+    np.testing.assert_array_equal(res.time, 0.3 + np.arange(61) * 5e-3)
+    with pytest.raises(MasterError, match="output_interval"):
+        Master(system, outputs=[TORQUE], output_interval=1.5e-3)
+    with pytest.raises(MasterError, match="multiple of the step"):
+        Master(system, step=7e-4)
+    with pytest.raises(MasterError, match="step"):
+        Master(system, step=0.0)
+    with pytest.raises(MasterError, match="no Real variable"):
+        Master(system, outputs=["steering.nope"])
+
+
+def test_gauss_seidel_order_from_feedthrough(fmu_paths):
+    system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, 0.01, 1e-3))
+    m = Master(system, algorithm="gauss-seidel")
+    order = [u.name for u in m.order]
+    # suspension and road have no direct feedthrough on connected outputs
+    assert order.index("suspension") < order.index("tire_left") < order.index("steering")
+    assert order.index("road") < order.index("tire_left")
+    assert set(m.info["direct_feedthrough"]) == {"tire_left", "tire_right", "steering"}
+    assert m.loops == []
+    m.close()
+    assert gauss_seidel_order(["a", "b", "c"], [("b", "a"), ("c", "b")]) == (["c", "b", "a"], [])
+    assert gauss_seidel_order(["a", "b"], [("a", "b"), ("b", "a")]) == (["a", "b"], ["a", "b"])
+
+
+def test_jacobi_equals_hand_written_loop(fmu_paths):
+    """algorithm='jacobi', extrapolation='none' is libcosim's scheme:
+    compared with a plain loop over fmpy sessions (short run: Jacobi is
+    unstable on this system at practical steps, see the accuracy table)."""
+    h, N = 1e-3, 40
+    system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, N * h, h))
+    outs = [TORQUE, XL, "tire_left.Fx", "suspension.rack_y"]
+    res = Master(system, algorithm="jacobi", extrapolation="none", outputs=outs).run()
+    assert res.complete
+
+    sessions = {}
+    for c in system.components:
+        s = Session(c.source, instance_name=c.name)
+        s.fmu.setupExperiment(startTime=0.0, stopTime=N * h)
+        s.fmu.enterInitializationMode()
+        s.set(c.parameters)
+        s.fmu.exitInitializationMode()
+        sessions[c.name] = s
+    try:
+        def exchange():
+            vals = {(c.start, c.start_var): sessions[c.start].get([c.start_var])[0]
+                    for c in system.connections}
+            for c in system.connections:
+                sessions[c.end].set({c.end_var: vals[(c.start, c.start_var)]})
+
+        def sample():
+            return [sessions[o.split(".")[0]].get([o.split(".")[1]])[0] for o in outs]
+
+        exchange()
+        rows = [sample()]
+        for n in range(N):
+            for s in sessions.values():
+                s.fmu.doStep(n * h, h)
+            rows.append(sample())
+            exchange()
+    finally:
+        for s in sessions.values():
+            s.close()
+    # The master records outputs read after doStep, before the exchange.
+    np.testing.assert_allclose(res.data, np.array(rows), rtol=1e-12, atol=1e-12)
+
+
+def test_failure_at_initialization(fmu_paths, tmp_path):
+    """A tire parameter that makes exitInitializationMode fail (loaded
+    radius <= 0): the run stops, names the component and the time, and
+    writes an incomplete CSV and summary."""
+    case = case_parameters(120.0, "D", 40.0, 1)
+    case["tire_right"]["tire.unloaded_radius_m"] = 0.005
+    system = shimmy_system(fmu_paths, None, case, Experiment(0.0, 0.1, 1e-3))
+    res = simulate(system, outputs=[TORQUE], out_dir=tmp_path)
+    assert not res.complete
+    f = res.failure
+    assert f.component == "tire_right" and f.time == 0.0
+    assert "ExitInitializationMode" in f.function
+    assert "loaded radius" in f.message
+    assert "tire_right" in str(f) and "t = 0 s" in str(f)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["complete"] is False and s["failure"]["component"] == "tire_right"
+    rows = list(csv.reader(open(tmp_path / "results.csv")))
+    assert rows[0] == ["time", TORQUE] and len(rows) == 1
+
+
+def test_failure_mid_run_keeps_results(fmu_paths, tmp_path):
+    """A NaN injected into a coupling signal at t = 20 ms: the receiving FMU
+    refuses it (fmi2SetReal error); the run stops there with component and
+    time, and the rows up to then are kept and written."""
+    system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, 0.1, 1e-3))
+    m = Master(system, algorithm="gauss-seidel", outputs=[TORQUE, XL])
+    orig = m._record
+
+    def record(t):
+        orig(t)
+        if abs(t - 0.02) < 1e-9:  # corrupt the suspension's x_left sample
+            u = m.by_name["suspension"]
+            u.g0[u.out_names.index("x_left")] = float("nan")
+    m._record = record
+    res = m.run()
+    assert not res.complete
+    assert res.failure.component == "tire_left"
+    assert res.failure.time == pytest.approx(0.02)
+    assert "x_wc" in res.failure.message and "nan" in res.failure.message
+    assert len(res.time) == 21 and res.time[-1] == pytest.approx(0.02)
+    paths = res.write(tmp_path)
+    rows = list(csv.reader(open(paths["csv"])))
+    assert len(rows) == 22
+    assert json.loads(open(paths["summary"]).read())["complete"] is False
+
+
+def test_csv_cross_check_form(fmu_paths, tmp_path):
+    system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, 0.01, 1e-3))
+    res = simulate(system, outputs=[TORQUE, XL], out_dir=tmp_path)
+    text = (tmp_path / "results.csv").read_text().splitlines()
+    assert text[0] == '"time","steering.steering_torque","suspension.x_left"'
+    back = np.loadtxt(tmp_path / "results.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(back[:, 1:], res.data)  # %.17g round-trips
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["complete"] and s["algorithm"] == DEFAULT_ALGORITHM
+    assert s["extrapolation"] == DEFAULT_EXTRAPOLATION and s["rows"] == 11
+    assert not list(tmp_path.glob(".tmp-*"))
+
+
+def test_multirate_road(fmu_paths):
+    """The road (outputs a function of time only) at twice the base step:
+    close to the single-rate run."""
+    T, h = 0.5, 5e-4
+    base = _run(fmu_paths, T, h)
+    system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, T, h))
+    system.component("road").step_ratio = 2
+    res = Master(system, outputs=[TORQUE, XL], output_interval=2 * h).run()
+    assert res.complete and len(res.time) == 501
+    assert rel_rms(res[XL], base[XL][::2]) < 0.03  # measured 1.1 %: road linearly interpolated
+
+
+def test_generic_system_and_parameter_types(fmu_paths):
+    """A one-FMU system (no connections), String/Integer parameters set by
+    name: the road alone gives the profile of its parameters."""
+    comp = Component("r", str(fmu_paths["Road"]),
+                     {"road_class": "C", "seed": 7, "speed": 10.0})
+    res = Master(System("road only", [comp], [], Experiment(0.0, 0.05, 1e-3))).run()
+    assert res.complete
+    v = res["r.vehicle_speed"]
+    assert np.all(v == 10.0)
+    np.testing.assert_allclose(res["r.distance"], 10.0 * res.time, atol=1e-12)
+    with pytest.raises(MasterError, match="not a parameter"):
+        Master(System("x", [Component("r", str(fmu_paths["Road"]), {"nope": 1})], []))
+    with pytest.raises(MasterError, match="unknown component"):
+        Master(System("x", [comp], [Connection("r", "z_left", "q", "u")]))
