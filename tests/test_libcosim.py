@@ -34,7 +34,7 @@ def _fmpy_run(path, inputs, outputs):
         s.close()
 
 
-@pytest.mark.parametrize("model", ["Suspension", "Tire", "Road", "Steering"])
+@pytest.mark.parametrize("model", ["Suspension", "Tire", "Road", "Steering", "Excitation"])
 def test_libcosim_equals_fmpy(fmu_paths, model):
     if model not in fmu_paths:
         pytest.skip(f"{model} FMU not built")

@@ -62,7 +62,8 @@ class FmuSpec:
 
 
 SPECS = {s.model: s for s in (FmuSpec("Suspension", "suspension"), FmuSpec("Tire", "tire"),
-                              FmuSpec("Road", "road"), FmuSpec("Steering", "steering"))}
+                              FmuSpec("Road", "road"), FmuSpec("Steering", "steering"),
+                              FmuSpec("Excitation", "excitation"))}
 
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests", "*.md", "*.png")
 

@@ -1,0 +1,1 @@
+"""Excitation FMU: broadband force signals for identification."""
