@@ -191,8 +191,9 @@ def test_exact_integration_static_in_one_step(fmu):
         s.set({"rack_y": -1e-3, "rack_vy": 0.0})
         s.fmu.doStep(0.0, 60.0)
         F, tq, ang, rate, acc = s.get(OUT)
-        theta_p = 2 * math.pi * 1e-3 / 0.05
-        f_scale = 2000.0 * theta_p / 1e-3 * theta_p    # k_i g^2 |y|: rack force if locked
+        c, k_i = s.get(["steering.c_factor_m_per_rev", "steering.intermediate_shaft_Nm_per_rad"])
+        theta_p = 2 * math.pi * 1e-3 / c
+        f_scale = k_i * theta_p / 1e-3 * theta_p    # k_i g^2 |y|: rack force if locked
         assert ang == pytest.approx(theta_p, rel=1e-9) and ang > 0
         assert abs(tq) < 1e-9 and abs(F) < 1e-10 * f_scale
         assert abs(rate) < 1e-9 and abs(acc) < 1e-6
@@ -349,7 +350,7 @@ def test_physics_static_hands_off():
         m.advance(y0, 0.0, 20.0)
     F, tq, ang, rate, acc = m.outputs(y0, 0.0)
     theta_p = gear_ratio(p) * y0
-    assert theta_p == pytest.approx(-2 * math.pi * y0 / 0.05)   # rack behind the axle
+    assert theta_p == pytest.approx(-2 * math.pi * y0 / p.c_factor)   # rack behind the axle
     assert ang == pytest.approx(theta_p, rel=1e-10)
     f_scale = p.intermediate_shaft * gear_ratio(p) ** 2 * y0     # rack force if locked
     assert abs(tq) < 1e-10 * p.torsion_bar * abs(theta_p)

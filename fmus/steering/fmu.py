@@ -44,17 +44,17 @@ VARIABLES = (
     + (
         # Start values and ranges: default_vehicle.toml [steering] and the
         # vehicle SCHEMA (fmus/suspension/vehicle.py), keys as named.
-        Var("steering.wheel_inertia_kgm2", unit="kg.m2", start=0.04, min=0.0, max=10.0,
+        Var("steering.wheel_inertia_kgm2", unit="kg.m2", start=0.05, min=0.0, max=10.0,
             exclusive_min=True, description="Steering-wheel inertia J_sw (estimate)", **_P),
-        Var("steering.column_inertia_kgm2", unit="kg.m2", start=0.005, min=0.0, max=10.0,
+        Var("steering.column_inertia_kgm2", unit="kg.m2", start=0.01, min=0.0, max=10.0,
             exclusive_min=True, description="Column inertia J_c, EPS motor reflected (estimate)",
             **_P),
-        Var("steering.torsion_bar_Nm_per_rad", unit="N.m/rad", start=125.0, min=0.0, max=1e6,
+        Var("steering.torsion_bar_Nm_per_rad", unit="N.m/rad", start=100.0, min=0.0, max=1e6,
             exclusive_min=True, description="Torsion-bar rate k_t (estimate)", **_P),
         Var("steering.intermediate_shaft_Nm_per_rad", unit="N.m/rad", start=2000.0, min=0.0,
             max=1e7, exclusive_min=True,
             description="Intermediate-shaft rate k_i, pinion to column (estimate)", **_P),
-        Var("steering.c_factor_m_per_rev", unit="m/rev", start=0.05, min=0.0, max=1.0,
+        Var("steering.c_factor_m_per_rev", unit="m/rev", start=0.055, min=0.0, max=1.0,
             exclusive_min=True,
             description="c-factor: rack travel per pinion revolution (estimate)", **_P),
         Var("steering.wheel_damping_Nms_per_rad", unit="N.m.s/rad", start=0.05, min=0.0,
@@ -62,7 +62,7 @@ VARIABLES = (
         Var("steering.column_damping_Nms_per_rad", unit="N.m.s/rad", start=0.05, min=0.0,
             max=1e3, description="Column damping c_c, parallel to the intermediate shaft "
                                  "(estimate)", **_P),
-        Var("steering.rack_damping_Ns_per_m", unit="N.s/m", start=8000.0, min=0.0, max=1e6,
+        Var("steering.rack_damping_Ns_per_m", unit="N.s/m", start=9000.0, min=0.0, max=1e6,
             description="Rack damping c_r to the body (estimate)", **_P),
         Var("steering.eps_assist_gain", unit="1", start=0.0, min=0.0, max=100.0,
             description="Linear EPS: assist torque on the column = gain * torsion-bar torque "
@@ -101,16 +101,29 @@ class Steering(TableSlave):
             raise FmuInputError(str(exc)) from None
         self.model = SteeringIntegrator(p)
         self.x = self.model.x
+        # The same arithmetic as SteeringIntegrator.outputs/advance on plain
+        # floats: 4 states, 2 inputs -- numpy's per-call cost would dominate.
+        ss = self.model.ss
+        self._rows = tuple((name, *ss.C[i].tolist(), float(ss.D[i, 0]), float(ss.D[i, 1]))
+                           for i, name in enumerate(self.outputs))
+        self._steps = {}
 
     def compute_outputs(self):
-        self.model.x = self.x
-        y = self.model.outputs(self.values["rack_y"], self.values["rack_vy"])
-        for name, val in zip(self.outputs, y):
-            self.values[name] = float(val)
+        vals = self.values
+        x0, x1, x2, x3 = self.x.tolist()
+        y, v = vals["rack_y"], vals["rack_vy"]
+        for name, c0, c1, c2, c3, d0, d1 in self._rows:
+            vals[name] = c0 * x0 + c1 * x1 + c2 * x2 + c3 * x3 + d0 * y + d1 * v
 
     def advance(self, t, h):
-        self.model.x = self.x
-        self.x = self.model.advance(self.values["rack_y"], self.values["rack_vy"], h)
+        m = self._steps.get(h)
+        if m is None:  # [Phi, Gamma_y, Gamma_v] of the exact first-order hold, cached
+            m = self._steps[h] = tuple(tuple(r) for r in self.model.step_matrix(h).tolist())
+        vals = self.values
+        x0, x1, x2, x3 = self.x.tolist()
+        y, v = vals["rack_y"], vals["rack_vy"]
+        self.x = np.array([a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3 + gy * y + gv * v
+                           for a0, a1, a2, a3, gy, gv in m])
 
     def output_dependencies(self):
         D = self.model.ss.D

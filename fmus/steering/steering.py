@@ -173,14 +173,14 @@ class SteeringParameters:
         axle, the shipped geometry); False: towards +y.
     """
 
-    wheel_inertia: float = 0.04
-    column_inertia: float = 0.005
-    torsion_bar: float = 125.0
+    wheel_inertia: float = 0.05
+    column_inertia: float = 0.01
+    torsion_bar: float = 100.0
     intermediate_shaft: float = 2000.0
-    c_factor: float = 0.05
+    c_factor: float = 0.055
     wheel_damping: float = 0.05
     column_damping: float = 0.05
-    rack_damping: float = 8000.0
+    rack_damping: float = 9000.0
     eps_gain: float = 0.0
     hand_stiffness: float = 0.0
     hand_damping: float = 0.0

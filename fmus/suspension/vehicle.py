@@ -131,19 +131,19 @@ def _schema():
               doc="relaxation lengths follow as slip / carcass stiffness, so a standing "
                   "tire falls back exactly to the carcass stiffness"),
         Field("tire.pneumatic_trail_m", "float", "m", 0.0, 0.5, EST),
-        Field("steering.wheel_inertia_kgm2", "float", "kg m^2", 0.0, 10.0, EST, positive=True),
-        Field("steering.column_inertia_kgm2", "float", "kg m^2", 0.0, 10.0, EST, positive=True),
-        Field("steering.torsion_bar_Nm_per_rad", "float", "N m/rad", 0.0, 1e6, EST, positive=True),
+        Field("steering.wheel_inertia_kgm2", "float", "kg m^2", 0.0, 10.0, EST + " (upper end of physics.md 0.03-0.05; with the torsion bar and c-factor it places the rolling steer mode at ~16 Hz so the run-up peak falls in the paper's 100-120 km/h, 13-18 Hz window)", positive=True),
+        Field("steering.column_inertia_kgm2", "float", "kg m^2", 0.0, 10.0, EST + " (column EPS: motor rotor ~1e-4 kg m^2 through a ~10:1 worm gear, plus the column; together with the steering-wheel values it puts the run-up peak at 107 km/h, 15 Hz)", positive=True),
+        Field("steering.torsion_bar_Nm_per_rad", "float", "N m/rad", 0.0, 1e6, EST + " (lower end of physics.md 100-150, see steering.wheel_inertia_kgm2)", positive=True),
         Field("steering.intermediate_shaft_Nm_per_rad", "float", "N m/rad", 0.0, 1e7, EST,
               positive=True),
-        Field("steering.c_factor_m_per_rev", "float", "m/rev", 0.0, 1.0, EST, positive=True,
+        Field("steering.c_factor_m_per_rev", "float", "m/rev", 0.0, 1.0, EST + " (upper end of physics.md 45-55 mm/rev, see steering.wheel_inertia_kgm2)", positive=True,
               doc="rack travel per pinion revolution"),
         Field("steering.wheel_damping_Nms_per_rad", "float", "N m s/rad", 0.0, 1e3, EST),
         Field("steering.column_damping_Nms_per_rad", "float", "N m s/rad", 0.0, 1e3, EST),
         Field("steering.rack_damping_Ns_per_m", "float", "N s/m", 0.0, 1e6,
-              EST + " (EPS damping, 0.5 N m s/rad at the pinion reflected to the rack), "
-              "chosen so that the hands-off linear system is stable above 40 km/h "
-              "(`shimmy stability`: onset 39.4 km/h); below that it shows the classic "
+              EST + " (EPS damping, 0.7 N m s/rad at the pinion reflected to the rack), "
+              "chosen so that the hands-off linear system is stable above 33 km/h "
+              "(`shimmy stability`: onset 32.8 km/h); below that it shows the classic "
               "low-speed shimmy"),
         Field("steering.eps_assist_gain", "float", "-", 0.0, 100.0, EST,
               doc="linear EPS: assist torque = gain * torsion-bar torque (0 = off)"),
