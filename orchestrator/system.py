@@ -107,19 +107,39 @@ def _shimmy_connections():
 
 
 def case_parameters(speed_kmh=120.0, road_class="D", unbalance_g=40.0, seed=1,
-                    unbalance_side="left"):
+                    unbalance_side="left", speed_mode="constant", v_start_kmh=None,
+                    v_end_kmh=None, acceleration=None, ramp_start_time=None,
+                    unbalance_phase=None):
     """Instance -> parameters of a shimmy case (the defaults are the main
     job: 120 km/h, ISO 8608 class D, 40 g static unbalance on the left
-    wheel)."""
+    wheel).
+
+    ``speed_mode="ramp"`` drives the Road FMU's speed ramp instead of the
+    constant ``speed_kmh``: ``v_start_kmh`` (default ``speed_kmh``) until
+    ``ramp_start_time`` [s] (default 0), then ``v_end_kmh`` (default 140) at
+    ``acceleration`` [m/s2] (default 1; its sign must follow
+    ``v_end - v_start``), held after.  ``unbalance_phase`` [rad] (optional)
+    sets the angle of the static unbalance on ``unbalance_side``."""
     v = speed_kmh / 3.6
+    road = {"road_class": road_class, "seed": int(seed), "speed_mode": speed_mode,
+            "speed": v}
+    if speed_mode == "ramp":
+        road.update({
+            "v_start": (speed_kmh if v_start_kmh is None else float(v_start_kmh)) / 3.6,
+            "v_end": (140.0 if v_end_kmh is None else float(v_end_kmh)) / 3.6,
+            "acceleration": 1.0 if acceleration is None else float(acceleration),
+            "ramp_start_time": 0.0 if ramp_start_time is None else float(ramp_start_time)})
+    elif speed_mode != "constant":
+        raise ValueError(f"speed_mode = {speed_mode!r}: allowed 'constant' or 'ramp'")
     params = {
-        "road": {"road_class": road_class, "seed": int(seed), "speed_mode": "constant",
-                 "speed": v},
+        "road": road,
         "tire_left": {"side": "left", "unbalance_mass": 0.0},
         "tire_right": {"side": "right", "unbalance_mass": 0.0},
         "suspension": {}, "steering": {},
     }
     params[f"tire_{unbalance_side}"]["unbalance_mass"] = float(unbalance_g)  # [g]
+    if unbalance_phase is not None:
+        params[f"tire_{unbalance_side}"]["unbalance_phase"] = float(unbalance_phase)
     return params
 
 

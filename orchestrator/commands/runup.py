@@ -1,0 +1,154 @@
+"""``shimmy runup``: the chassis-dynamometer run-up (seed paper section 4.1,
+Figures 3-5) -- 40 -> 140 km/h at constant acceleration on the rollers with
+unbalance masses on the left wheel, co-simulated, one task per mass."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+
+from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
+from .run import _fmu_paths, _number
+from ..studies.runup import (DEFAULT_ACCELERATION, DEFAULT_MASSES_G, DEFAULT_RESIDUAL_G,
+                             FS_OUT, NFFT, RunupError)
+
+ERRORS = (RunupError,)
+DEFAULT_OUT = os.path.join("out", "runup")
+
+
+def _masses(text):
+    try:
+        vals = [float(x) for x in text.replace(" ", "").split(",") if x != ""]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of "
+                                         "numbers") from None
+    if not vals or any(not math.isfinite(v) or v < 0 for v in vals):
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed one or more finite masses "
+                                         ">= 0 g, e.g. 0,20,40,60,80")
+    return vals
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "runup", help="run-up 40-140 km/h with unbalance masses: Campbell, order tracking",
+        description="The seed paper's chassis-dynamometer experiment: flat road (rollers), "
+                    "speed ramp 40 -> 140 km/h at constant acceleration after 2 s at 40 km/h, "
+                    "static unbalance masses on the left wheel (plus a residual unbalance, "
+                    "--residual-g), co-simulated through the FMUs, one task per mass "
+                    "(dask). Steering-wheel rotational acceleration resampled to 160 Hz; "
+                    f"spectrum with a {NFFT}-point FFT ({FS_OUT / NFFT:.4f} Hz), "
+                    "speed-frequency contour with the wheel order (Figure 4), first-order "
+                    "tracking per mass (Figure 5) and a table of peak speed, frequency and "
+                    "amplitude. Exit status: 0 complete, 1 a run failed, 2 a bad option.")
+    add_vehicle_option(p)
+    p.add_argument("--masses", type=_masses, default=list(DEFAULT_MASSES_G),
+                   help="added unbalance masses [g], comma-separated (default 0,20,40,60,80)")
+    p.add_argument("--acceleration", type=_number("acceleration", 0.0, True, 20.0),
+                   default=DEFAULT_ACCELERATION,
+                   help=f"ramp acceleration [m/s2] (default {DEFAULT_ACCELERATION:g}: "
+                        "40 -> 140 km/h in 37 s)")
+    p.add_argument("--residual-g", type=_number("residual", 0.0), default=DEFAULT_RESIDUAL_G,
+                   help="residual static unbalance [g] on the same wheel, 90 deg from the "
+                        f"added mass (default {DEFAULT_RESIDUAL_G:g}: workshop tolerance; 0: "
+                        "the 0 g run is identically zero)")
+    p.add_argument("--v-start", type=_number("speed", 0.0, True), default=40.0,
+                   help="ramp start speed [km/h] (default 40)")
+    p.add_argument("--v-end", type=_number("speed", 0.0, True), default=140.0,
+                   help="ramp end speed [km/h] (default 140)")
+    p.add_argument("--settle", type=_number("time", 0.0), default=2.0,
+                   help="time at the start speed before the ramp [s] (default 2)")
+    p.add_argument("--step", type=_number("step", 0.0, True, 0.01), default=1e-3,
+                   help="communication step [s] (default 0.001)")
+    p.add_argument("--softening", type=_number("softening", 0.0), default=None,
+                   metavar="COEFF",
+                   help="opt-in amplitude-dependent G-bush fore-aft stiffness k_eff = k0 / "
+                        "(1 + COEFF a), a the wheel-centre fore-aft wheel-order amplitude "
+                        "[mm] (equivalent linearization per run); COEFF in 1/mm")
+    p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
+                   help=f"output folder (default {DEFAULT_OUT})")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="dask scheduler address of an existing cluster (default: a local "
+                        "cluster, one worker per core)")
+    p.add_argument("--serial", action="store_true", help="run the masses in this process")
+    p.add_argument("--fmu-dir", metavar="DIR", default=None,
+                   help="use the pre-built FMUs in DIR instead of the cache")
+    p.add_argument("--progress", action="store_true", help="progress bar on stderr")
+    p.add_argument("--no-plots", action="store_true", help="write no PNGs")
+    add_json_option(p)
+    p.set_defaults(func=run)
+
+
+def _table(cases):
+    return [{"unbalance_g": c["unbalance_g"], "effective_unbalance_g": c["effective_unbalance_g"],
+             "peak_speed_kmh": c["peak_speed_kmh"], "peak_frequency_hz": c["peak_frequency_hz"],
+             "peak_amplitude": c["peak_amplitude"], "spectrum_peak_hz": c["spectrum_peak_hz"],
+             "band_rms_rad_s2": c["band_rms_rad_s2"], "k_scale": c["k_scale"],
+             "complete": c["complete"], "failure": c["failure"], "wall_s": c["wall_s"]}
+            for c in cases]
+
+
+def run(args):
+    import json
+
+    from ..master import atomic_write_text
+    from ..studies.runup import runup_study
+    from . import jsonable
+
+    if args.v_end <= args.v_start:
+        raise CliError(f"--v-end {args.v_end:g} must exceed --v-start {args.v_start:g}")
+    if args.serial and args.scheduler:
+        raise CliError("--serial and --scheduler exclude each other")
+    vehicle = load_vehicle_arg(args)
+    paths = _fmu_paths(args)
+    scheduler = "serial" if args.serial else args.scheduler
+    res = runup_study(paths, vehicle, args.masses, args.acceleration, args.step,
+                      args.residual_g, args.softening, scheduler=scheduler,
+                      progress=args.progress, out_dir=args.out, plots=not args.no_plots,
+                      vehicle_name=os.path.basename(args.vehicle) if args.vehicle else None,
+                      v_start_kmh=args.v_start, v_end_kmh=args.v_end, settle_s=args.settle)
+    rows = _table(res["cases"])
+    paper = {"finding": "peak in 13-18 Hz between 100 and 120 km/h",
+             "reproduced": all(r["peak_speed_kmh"] is not None
+                               and 100.0 <= r["peak_speed_kmh"] <= 120.0
+                               and 13.0 <= r["peak_frequency_hz"] <= 18.0
+                               for r in rows if r["peak_amplitude"])}
+    summary = {"cases": rows, "settings": res["settings"], "linearity": res["linearity"],
+               "paper": paper, "files": dict(res["files"]),
+               "vehicle": args.vehicle or "shipped default"}
+    os.makedirs(args.out, exist_ok=True)
+    tracking = {"cases": [{"unbalance_g": c["unbalance_g"],
+                           "speeds_kmh": c["tracking"]["speeds_kmh"],
+                           "amplitude_rad_s2": c["tracking"]["amplitude"],
+                           "x_amplitude_mm": c["tracking"].get("x_amplitude_mm")}
+                          for c in res["cases"]]}
+    summary["files"]["tracking_json"] = atomic_write_text(
+        os.path.join(args.out, "tracking.json"), json.dumps(jsonable(tracking)) + "\n")
+    summary["files"]["summary"] = os.path.join(args.out, "summary.json")
+    atomic_write_text(summary["files"]["summary"],
+                      json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")
+    if args.json:
+        print_json(summary)
+    else:
+        s = res["settings"]
+        print(f"shimmy runup: {s['speeds_kmh'][0]:g} -> {s['speeds_kmh'][1]:g} km/h at "
+              f"{s['acceleration_mps2']:g} m/s2, flat road, residual {s['residual_g']:g} g, "
+              f"step {1e3 * s['step_s']:g} ms, {s['engine']}, {s['wall_s']:.1f} s wall")
+        print(f"{'mass [g]':>9} {'peak [km/h]':>12} {'freq [Hz]':>10} {'amp [rad/s2]':>13} "
+              f"{'13-18 Hz RMS':>13} {'k_scale':>8}")
+        for r in rows:
+            def fmt(x, f):
+                return format(x, f) if x is not None else "-"
+            print(f"{r['unbalance_g']:>9g} {fmt(r['peak_speed_kmh'], '12.1f')} "
+                  f"{fmt(r['peak_frequency_hz'], '10.2f')} {fmt(r['peak_amplitude'], '13.4g')} "
+                  f"{fmt(r['band_rms_rad_s2'], '13.4g')} {r['k_scale']:8.3f}")
+        print(f"paper ({paper['finding']}): "
+              f"{'reproduced' if paper['reproduced'] else 'NOT reproduced'}")
+        for k, v in summary["files"].items():
+            print(f"{k}: {v}")
+    if not all(r["complete"] for r in rows):
+        print("shimmy: a run-up case is incomplete: " + "; ".join(
+            str(r["failure"]) for r in rows if not r["complete"]), file=sys.stderr)
+        return 1
+    return 0

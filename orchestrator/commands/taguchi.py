@@ -1,0 +1,198 @@
+"""``shimmy taguchi``: the Taguchi L27(3^13) shimmy study (seed paper
+section 5): 27 runs, S/N, ANOVA with pooling, optimum with confidence
+interval, co-simulated confirmation at 120 km/h, modes and mode split."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
+from .run import _number
+from ..master import MasterError
+from ..studies.taguchi_study import TaguchiStudyError
+
+
+def _errors():
+    errs = [TaguchiStudyError, MasterError]
+    try:
+        from ..distributed import DistributedError
+        errs.append(DistributedError)
+    except ImportError:
+        pass
+    return tuple(errs)
+
+
+ERRORS = _errors()
+DEFAULT_OUT = os.path.join("out", "taguchi")
+
+
+def _scheduler_options(p):
+    try:
+        from ..distributed import add_scheduler_options
+    except ImportError:
+        g = p.add_mutually_exclusive_group()
+        g.add_argument("--serial", action="store_true", help="run the 27 runs in this process")
+        g.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                       help="dask scheduler address (needs orchestrator.distributed)")
+        p.add_argument("--no-progress", dest="progress", action="store_false")
+        return
+    add_scheduler_options(p, what="27 Taguchi runs")
+
+
+def _scheduler(args):
+    try:
+        from ..distributed import scheduler_from_args
+    except ImportError:
+        return "serial"
+    return scheduler_from_args(args)
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "taguchi", help="Taguchi L27 study of 13 suspension factors: ANOVA, optimum, "
+                        "co-simulated confirmation, mode split",
+        description="Taguchi L27(3^13) study of the steering-wheel vibration in 13-18 Hz "
+                    "(seed paper section 5): 13 compliance and geometry factors of the "
+                    "wheel longitudinal path at 3 levels (level 2 = the data set), "
+                    "smaller-the-better S/N, ANOVA pooling the smallest SS until the error "
+                    "has degrees of freedom and then every factor with F < 4, optimum with "
+                    "its 95 %% confidence interval and predicted gain over the initial "
+                    "design; the optimum and the initial design co-simulated at 120 km/h "
+                    "(ISO 8608 D, 40 g) for the measured 15 Hz and band reduction; standing "
+                    "modes before/after (MAC) and the split of the wheel-longitudinal pair "
+                    "into left/right local modes under a 1 %% left-corner asymmetry. "
+                    "Writes taguchi.json and taguchi_effects.png into --out.")
+    add_vehicle_option(p)
+    p.add_argument("--response", choices=("transfer", "cosim"), default="transfer",
+                   help="transfer: expected band RMS from the LTI transfer functions (road "
+                        "PSD + unbalance line; 0.15 s per run, default); cosim: band RMS of "
+                        "a co-simulation per run (--stop-time each)")
+    p.add_argument("--stop-time", type=_number("time", 0.0, True), default=10.0,
+                   help="simulated time of each run with --response cosim [s] (default 10)")
+    p.add_argument("--confirm-time", type=_number("time", 0.0, True), default=51.2,
+                   help="analysed time of each confirmation co-simulation [s], after 1 s "
+                        "of settling (default 51.2: 8192 samples at 160 Hz, the paper's "
+                        "0.0195 Hz resolution; >= 2 for a quick check)")
+    p.add_argument("--no-confirm", action="store_true",
+                   help="skip the confirmation co-simulations")
+    p.add_argument("--agreement", choices=("monolithic", "cosim", "none"),
+                   default="monolithic",
+                   help="time-domain check of the transfer response on runs 1, 14, 27 "
+                        "(default: monolithic LTI simulation)")
+    p.add_argument("--agreement-time", type=_number("time", 0.0, True), default=10.0,
+                   help="simulated time of each agreement run [s] (default 10)")
+    p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
+                   help=f"output folder (default {DEFAULT_OUT})")
+    p.add_argument("--fmu-dir", metavar="DIR", default=None,
+                   help="use the pre-built FMUs in DIR instead of the cache")
+    p.add_argument("--no-plots", action="store_true", help="write no PNG")
+    _scheduler_options(p)
+    add_json_option(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from ..master import atomic_write_text
+    from ..studies.taguchi_study import effects_png, run_study
+    from . import jsonable
+
+    if args.confirm_time < 2.0 and not args.no_confirm:
+        raise CliError(f"--confirm-time {args.confirm_time:g}: allowed >= 2 s (two 2 s "
+                       "Welch segments)")
+    if args.agreement_time < 2.0 and args.agreement != "none":
+        raise CliError(f"--agreement-time {args.agreement_time:g}: allowed >= 2 s")
+    if args.response == "cosim" and args.stop_time < 2.0:
+        raise CliError(f"--stop-time {args.stop_time:g}: allowed >= 2 s")
+    if args.fmu_dir and not os.path.isdir(args.fmu_dir):
+        raise CliError(f"--fmu-dir {args.fmu_dir}: no such folder")
+    vehicle = load_vehicle_arg(args)
+    scheduler = _scheduler(args)
+    log = (lambda msg: print(f"shimmy: {msg}", file=sys.stderr)) if args.progress else None
+    rep = run_study(vehicle, response=args.response, scheduler=scheduler,
+                    progress=args.progress, stop_time=args.stop_time, fmu_dir=args.fmu_dir,
+                    confirm=not args.no_confirm, confirm_time=args.confirm_time,
+                    agreement_runs=() if args.agreement == "none" else (0, 13, 26),
+                    agreement_engine=args.agreement, agreement_time=args.agreement_time,
+                    log=log)
+    os.makedirs(args.out, exist_ok=True)
+    files = {}
+    if not args.no_plots:
+        files["effects_png"] = effects_png(rep, os.path.join(args.out, "taguchi_effects.png"))
+        if rep.get("_spectra") is not None:
+            try:
+                from ..studies.runup import comparison_png
+            except ImportError:
+                comparison_png = None
+            if comparison_png is not None:
+                sp = rep["_spectra"]
+                files["confirmation_png"] = comparison_png(
+                    sp["before"], sp["after"], os.path.join(args.out, "confirmation.png"),
+                    ("initial design", "Taguchi optimum"))
+    public = {k: v for k, v in rep.items() if not k.startswith("_")}
+    files["json"] = os.path.join(args.out, "taguchi.json")
+    public["files"] = files
+    import json
+    atomic_write_text(files["json"], json.dumps(jsonable(public), indent=2, allow_nan=False)
+                      + "\n")
+    if args.json:
+        print_json(public)
+    else:
+        _print(public)
+    return 0
+
+
+def _f(x, fmt="{:.3g}"):
+    return "-" if x is None or x != x else fmt.format(x)
+
+
+def _print(r):
+    print(f"shimmy taguchi: {r['study']}")
+    print(f"vehicle: {r['vehicle']}")
+    print(f"response ({r['response_kind']}): {r['response_doc']}")
+    print("\nfactors (level 1 / 2 / 3):")
+    for f in r["factors"]:
+        print(f"  {f['letter']} {f['name']:<18} {' / '.join(f['level_text'])}")
+    print("\nANOVA on S/N [dB]:")
+    print(f"  {'factor':<8}{'SS':>10}{'dof':>5}{'V':>10}{'F':>9}{'rho %':>8}  pooled")
+    for a in r["anova"]:
+        rho = None if a["contribution"] is None else 100 * a["contribution"]
+        print(f"  {a['factor']:<8}{a['ss']:>10.4f}{a['dof']:>5}{_f(a['variance'], '{:.4f}'):>10}"
+              f"{_f(a['f'], '{:.1f}'):>9}{_f(rho, '{:.1f}'):>8}"
+              f"  {'yes' if a['pooled'] else ''}")
+    print(f"\nsignificant (F >= 4): {', '.join(r['significant']) or 'none'}")
+    print(f"optimum: {r['optimum_code']}")
+    print(f"predicted S/N at the optimum: {r['predicted_sn_db']:.3f} dB "
+          f"+- {_f(r['confidence_interval_db'], '{:.3f}')} dB (95 %)")
+    print(f"predicted gain over the initial design: {r['predicted_gain_db']:.3f} dB")
+    v = r["verified"]
+    print(f"verified with the transfer response: {v['gain_db']:.3f} dB "
+          f"({v['initial']['response']:.4g} -> {v['optimum']['response']:.4g} rad/s2, "
+          f"{-100 * v['reduction']:+.1f} %)")
+    a = r.get("agreement")
+    if a:
+        print(f"transfer vs {a['engine']} ({a['stop_time_s']:g} s) on runs {a['runs']}: "
+              f"ratio {', '.join(f'{x:.3f}' for x in a['ratio'])}, spread "
+              f"{a['ratio_spread']:.3f}, Spearman {a['spearman']:.2f}")
+    c = r.get("confirmation")
+    if c:
+        print(f"confirmation ({c['method']}; {c['duration_s']:g} s analysed): 15 Hz "
+              f"{c['before']['amplitude_15hz']:.4g} -> {c['after']['amplitude_15hz']:.4g} "
+              f"rad/s2 ({-100 * c['reduction_15hz']:+.1f} %), 13-18 Hz band "
+              f"{c['before']['band_rms_rad_s2']:.4g} -> {c['after']['band_rms_rad_s2']:.4g} "
+              f"rad/s2 ({-100 * c['reduction_band']:+.1f} %); paper target >= 10 %")
+    b, s = r["mode_split_before"], r["mode_split_after"]
+    print(f"wheel-longitudinal pair (standing): initial "
+          f"{b['symmetric']['frequency_hz'][0]:.2f}/{b['symmetric']['frequency_hz'][1]:.2f} Hz "
+          f"(localization under 1 % asymmetry {min(b['perturbed']['localization']):.2f}), "
+          f"optimum {s['symmetric']['frequency_hz'][0]:.2f}/"
+          f"{s['symmetric']['frequency_hz'][1]:.2f} Hz "
+          f"({min(s['perturbed']['localization']):.2f}); mode split: {r['mode_split']}")
+    print("\nmodes before -> after (standing, MAC):")
+    for m in r["modes"]:
+        print(f"  {m['label']:<20}{m['phase']:<14}{m['frequency_before_hz']:8.2f} -> "
+              f"{m['frequency_after_hz']:8.2f} Hz  MAC {m['mac']:.3f}"
+              + ("" if (m['label_after'], m['phase_after']) == (m['label'], m['phase'])
+                 else f"  (now {m['label_after']} {m['phase_after']})"))
+    for k, p in r["files"].items():
+        print(f"{k}: {p}")

@@ -1,0 +1,131 @@
+"""Taguchi L27 shimmy study (issue 3, section 3): factors, response,
+transfer vs time-domain agreement, CLI, reproducibility, mode split."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fmus.suspension.vehicle import default_vehicle
+from orchestrator.studies import taguchi_study as ts
+from orchestrator.taguchi import l27
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    return default_vehicle()
+
+
+@pytest.fixture(scope="module")
+def study(vehicle):
+    return ts.run_study(vehicle, response="transfer", scheduler="serial", confirm=False,
+                        agreement_runs=())
+
+
+def test_thirteen_factors_three_levels_give_valid_models(vehicle):
+    assert len(ts.FACTORS) == 13
+    assert len({f.letter for f in ts.FACTORS}) == 13
+    assert len({f.name for f in ts.FACTORS}) == 13
+    nominal = ts.apply_levels(vehicle, [2] * 13)
+    nominal["vehicle"]["name"] = vehicle["vehicle"]["name"]
+    assert nominal == vehicle  # level 2 is the data set itself
+    for f in ts.FACTORS:
+        assert len(f.levels) == 3 and f.levels[1] in (0.0, 1.0)
+        for lv in (1, 3):
+            v = ts.apply_levels(vehicle, {f.letter: lv})
+            assert v != vehicle
+            assert ts.check_design(v) < 0  # builds in every condition, stable rolling
+
+
+def test_hardpoint_levels_move_dependent_mass_properties(vehicle):
+    v = ts.apply_levels(vehicle, {"J": 3})
+    assert v["hardpoints"]["tie_rod_inner_m"][0] == pytest.approx(
+        vehicle["hardpoints"]["tie_rod_inner_m"][0] + 0.010)
+    assert v["parts"]["rack"]["cm_m"][0] == pytest.approx(vehicle["parts"]["rack"]["cm_m"][0]
+                                                          + 0.010)
+    mid = 0.5 * (np.array(v["hardpoints"]["tie_rod_inner_m"])
+                 + np.array(v["hardpoints"]["tie_rod_outer_m"]))
+    assert np.allclose(v["parts"]["tie_rod"]["cm_m"], mid)
+    with pytest.raises(ts.TaguchiStudyError):
+        ts.apply_levels(vehicle, [4] + [2] * 12)
+
+
+def test_response_finite_and_positive_for_all_27_runs(study):
+    y = np.array([r["response"] for r in study["runs"]])
+    assert y.shape == (27,)
+    assert np.all(np.isfinite(y)) and np.all(y > 0)
+    assert [r["levels"] for r in study["runs"]] == l27().tolist()
+    assert np.all(np.isfinite([r["fx_path"] for r in study["runs"]]))
+
+
+def test_analysis_result(study):
+    sig = study["significant"]
+    assert sig and study["error_dof"] > 0
+    for row in study["anova"]:
+        if row["factor"] in sig:
+            assert row["f"] >= 4.0 and not row["pooled"]
+    assert math.isfinite(study["confidence_interval_db"])
+    assert study["predicted_gain_db"] > 0
+    # the optimum really is better than the initial design (transfer response)
+    assert study["verified"]["optimum"]["response"] < study["verified"]["initial"]["response"]
+
+
+def test_analysis_reproducible(vehicle, study):
+    again = ts.run_study(vehicle, response="transfer", scheduler="serial", confirm=False,
+                         agreement_runs=())
+    for key in ("anova", "optimum", "predicted_sn_db", "predicted_gain_db", "significant",
+                "confidence_interval_db"):
+        assert json.dumps(again[key], sort_keys=True) == json.dumps(study[key],
+                                                                    sort_keys=True), key
+    assert [r["response"] for r in again["runs"]] == [r["response"] for r in study["runs"]]
+
+
+def test_transfer_agrees_with_time_domain_on_three_runs(vehicle):
+    # Monolithic LTI time simulation of the same case (ISO D road seed 1 + 40 g).
+    a = ts.agreement(vehicle, runs=(0, 13, 26), engine="monolithic", stop_time=10.0)
+    assert all(0.9 < r < 1.2 for r in a["ratio"]), a
+    assert a["ratio_spread"] < 1.1, a
+    assert a["spearman"] == pytest.approx(1.0)
+
+
+def test_unbalance_line_matches_time_domain(vehicle):
+    case = {"road_class": "none"}
+    tr = ts.spectral_response(vehicle, case)
+    assert tr["road_rms"] == 0.0
+    td = ts.cosim_response(vehicle, case, stop_time=6.0, engine="monolithic")
+    assert td["response"] == pytest.approx(tr["response"], rel=0.03)
+
+
+def test_mode_split_criterion(vehicle):
+    sym = ts.mode_split(vehicle, asymmetry=0.0)
+    assert max(sym["perturbed"]["localization"]) < 0.05 and not sym["split"]
+    assert sorted(sym["symmetric"]["phase"]) == ["in_phase", "out_of_phase"]
+    per = ts.mode_split(vehicle, asymmetry=0.01)
+    # the shipped pair is nearly degenerate (22.28 / 22.32 Hz): 1 % localizes it
+    assert per["symmetric"]["relative_separation"] < 0.005
+    assert per["split"] and sorted(per["perturbed"]["phase"]) == ["left", "right"]
+
+
+def test_cli_json(tmp_path, fmu_dir):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "orchestrator.cli", "taguchi", "--json", "--response",
+           "transfer", "--serial", "--no-progress", "--confirm-time", "2",
+           "--agreement-time", "4", "--fmu-dir", str(fmu_dir), "--out", str(out)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, MPLBACKEND="Agg"))
+    assert p.returncode == 0, p.stderr
+    r = json.loads(p.stdout)
+    for key in ("runs", "factors", "anova", "optimum", "predicted_gain_db",
+                "confirmation_reduction", "mode_split"):
+        assert key in r, key
+    assert len(r["runs"]) == 27
+    assert len(r["factors"]) == 13 and all(len(f["levels"]) == 3 for f in r["factors"])
+    assert isinstance(r["mode_split"], bool)
+    assert isinstance(r["confirmation_reduction"], float)
+    assert set(r["optimum"]) == {f["letter"] for f in r["factors"]}
+    assert (out / "taguchi.json").exists() and (out / "taguchi_effects.png").exists()
+    assert json.loads((out / "taguchi.json").read_text())["anova"] == r["anova"]
