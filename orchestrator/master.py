@@ -113,10 +113,14 @@ Value references are resolved once; inputs and outputs live in preallocated
 numpy arrays (one block per FMU, written by one ``fmi2GetReal`` and read by
 one ``fmi2SetReal`` per FMU and step, through fmpy's loaded ctypes
 functions, without per-call array conversion); an input vector is a
-weighted sum of gathered history samples with precomputed weights (three
+weighted sum of gathered history samples with precomputed weights (four
 numpy calls with ``out=``, weights recomputed only during the first steps
 or with multirate); nothing is allocated per step except the floats of
-``doStep``.
+``doStep``.  Measured costs (``benchmarks/run.py``): each FMI call into a
+pythonfmu FMU costs a few microseconds at the C++/Python boundary alone, and
+the shimmy system makes 17 per step (Gauss-Seidel: set, doStep, set again
+and get for each direct-feedthrough FMU), which bounds the real-time factor
+of any host driving these FMUs.
 """
 
 from __future__ import annotations
@@ -425,6 +429,7 @@ class _Unit:
                  "out_names", "in_names", "in_src", "dft", "ratio", "theta", "g0", "g1",
                  "g2", "T", "count", "u", "u_ptr", "g0_ptr", "in_vr", "out_vr", "n_in",
                  "n_out", "set_real", "get_real", "do_step", "c", "W", "idx3", "tmp", "tmp_flat",
+                 "tmp_rows",
                  "groups",
                  "src_cols", "post_set", "skip_pre", "col0", "instantiated")
 
@@ -649,6 +654,7 @@ class Master:
             u.W = np.zeros((_HIST, u.n_in))
             u.tmp = np.zeros((_HIST, u.n_in))
             u.tmp_flat = u.tmp.reshape(-1)
+            u.tmp_rows = tuple(u.tmp)
             u.T = [None] * _HIST
             u.count = 0
 
@@ -873,11 +879,12 @@ class Master:
 
     def _record(self, t):
         row = self.rec[self.rows]
-        np.take(self.G[0], self.rec_cols, out=row)
+        self.G[0].take(self.rec_cols, out=row)
         self.rec_t[self.rows] = t
         self.rows += 1
-        s = float(np.add.reduce(row))
-        if not math.isfinite(s):
+        # row . row is non-finite whenever the sum is (NaN, inf or overflow)
+        # and costs a third of it: the sum decides only then.
+        if not math.isfinite(row.dot(row)) and not math.isfinite(float(np.add.reduce(row))):
             bad = [c for c, x in zip(self.columns, row.tolist()) if not math.isfinite(x)]
             name = bad[0] if bad else "?"
             inst = name.split(".", 1)[0]
@@ -895,9 +902,12 @@ class Master:
     @staticmethod
     def _inputs(u, g):
         """``u.u[i] = sum_k W[k, i] * G[k, col_i]`` without allocation."""
-        np.take(g, u.idx3, out=u.tmp_flat)
+        g.take(u.idx3, out=u.tmp_flat)
         np.multiply(u.tmp, u.W, out=u.tmp)
-        np.add.reduce(u.tmp, axis=0, out=u.u)
+        t0, t1, t2 = u.tmp_rows  # (t0 + t1) + t2: what add.reduce(axis=0) computes
+        out = u.u
+        np.add(t0, t1, out=out)
+        np.add(out, t2, out=out)
 
     def _loop(self, progress):
         h, t0, N = self.h, self.t0, self.n_steps
@@ -907,7 +917,7 @@ class Master:
         stride = self.stride
         g = self.g
         G0 = self.G[0]
-        take, copyto, inputs = np.take, np.copyto, self._inputs
+        take, inputs = G0.take, self._inputs
         bar = _Progress(N) if progress else None
         pstep = max(1, N // 200)
         from fmpy.fmi1 import FMICallException
@@ -942,8 +952,8 @@ class Master:
                     if st > 1:
                         raise _Fail(u, "fmi2DoStep", _STATUS[st] if st < 6 else str(st), t)
                     # history shift, newest sample
-                    copyto(u.g2, u.g1)
-                    copyto(u.g1, u.g0)
+                    u.g2[:] = u.g1
+                    u.g1[:] = u.g0
                     T = u.T
                     T[2] = T[1]
                     T[1] = T[0]
@@ -951,7 +961,7 @@ class Master:
                     if u.count < _HIST:
                         u.count += 1
                     if u.post_set:
-                        take(G0, u.src_cols, out=u.u)
+                        take(u.src_cols, out=u.u)
                         st = u.set_real(c, u.in_vr, u.n_in, u.u_ptr)
                         if st > 1:
                             raise _Fail(u, "fmi2SetReal", _STATUS[st], t + hj)

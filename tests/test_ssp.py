@@ -346,16 +346,20 @@ def test_cli_export_bad_option(tmp_path):
 
 
 def test_cli_validate_against_vehicle(exported, tmp_path):
+    import re
+
     from fmus.suspension.vehicle import default_vehicle_path
 
     text = Path(default_vehicle_path()).read_text()
-    assert "rack_damping_Ns_per_m = 8000.0" in text
+    m = re.search(r"^rack_damping_Ns_per_m = ([0-9.e+-]+)", text, re.M)
+    assert m, "shipped data set has no steering rack damping"
+    shipped = float(m.group(1))
     car = tmp_path / "car.toml"
-    car.write_text(text.replace("rack_damping_Ns_per_m = 8000.0", "rack_damping_Ns_per_m = 6000.0"))
+    car.write_text(text.replace(m.group(0), "rack_damping_Ns_per_m = 6000.0"))
     r = _shimmy("validate", exported, "--vehicle", default_vehicle_path(), cache=tmp_path / "c")
     assert r.returncode == 0, r.stdout + r.stderr
     r = _shimmy("validate", exported, "--vehicle", car, cache=tmp_path / "c")
     assert r.returncode == 1, r.stdout + r.stderr
     assert r.stdout.splitlines()[0] == (
-        f"parameter binding steering.steering.rack_damping_Ns_per_m: bound to 8000.0, the "
+        f"parameter binding steering.steering.rack_damping_Ns_per_m: bound to {shipped}, the "
         f"vehicle data set {car} says 6000.0")

@@ -5,9 +5,14 @@ A subclass declares ``VARIABLES`` (a tuple of :class:`Var`) and implements
 * ``setup(params)``: build the physics from the parameter values (called at
   exitInitializationMode, so parameters set by the importer are used);
 * ``compute_outputs()``: outputs from state and current inputs (called after
-  initialization, after every doStep and, for ``FEEDTHROUGH = True``, after
-  every set of an input, as FMI 2.0 requires for direct feedthrough);
-* ``advance(t, h)``: integrate the state over ``[t, t + h]``;
+  initialization, after every doStep and, for ``FEEDTHROUGH = True``, before
+  the first read of a variable after an input was set: outputs are always
+  consistent with the current inputs when they are read, as FMI 2.0 requires
+  for direct feedthrough, but a host that sets inputs several times before
+  reading, or sets them right before ``doStep``, pays for one evaluation);
+* ``advance(t, h)``: integrate the state over ``[t, t + h]`` (reads inputs,
+  parameters and its own state only, never outputs: they may be stale when
+  it runs);
 * ``state_arrays`` (names of internal numpy/float attributes saved with the
   FMU state) and optionally ``output_dependencies()``.
 
@@ -15,6 +20,14 @@ Values live in ``self.values`` (name -> value); the physics reads them by
 name.  A bad value (NaN, out of range, unknown choice) or a failure in the
 physics makes the FMI call return fmi2Error with a log message naming the
 variable, its value and the allowed range; the host never sees a crash.
+
+Performance: ``get_real`` and ``set_real`` are overridden with a fast path
+(value reference -> name tables built once; one dict operation and one
+range comparison per value) in front of pythonfmu's per-variable
+getter/setter lambdas, which remain the path for anything unusual (a bad
+value, a parameter, an unknown reference), so errors and their messages are
+unchanged.  What remains per FMI call is pythonfmu's C++/Python boundary
+(a few microseconds; see ``benchmarks/run.py``).
 
 Shipped inside every FMU: imports the standard library, numpy and pythonfmu.
 """
@@ -122,6 +135,24 @@ class TableSlave(Fmi2Slave):
                 start=v.start if v.causality in ("parameter", "input") else None,
                 getter=(lambda n=v.name: self.values[n]),
                 setter=(lambda x, n=v.name: self._set(n, x))), nested=False)
+        self._stale = False  # FEEDTHROUGH: inputs set since outputs were computed
+        # Fast-path tables (value reference -> name; Real inputs -> checked
+        # range).  A value outside [lo, hi] (NaN and +-inf included: the
+        # bounds are finite) leaves the fast path for the checked setter.
+        self._real_names = {}
+        self._real_inputs = {}
+        for vr, sv in self.vars.items():
+            var = self.table.get(sv.name)
+            if var is None or var.kind != "Real":
+                continue
+            self._real_names[vr] = var.name
+            if var.causality == "input":
+                lo = math.nextafter(var.min, math.inf) if var.exclusive_min else var.min
+                self._real_inputs[vr] = (var.name, max(lo, -sys.float_info.max),
+                                         min(var.max, sys.float_info.max))
+            if isinstance(self.values[var.name], int) and not isinstance(
+                    self.values[var.name], bool):
+                self.values[var.name] = float(self.values[var.name])
 
     # ---------------------------------------------------------- helpers
     def _set(self, name, value):
@@ -147,34 +178,91 @@ class TableSlave(Fmi2Slave):
         try:
             return func(*args)
         except Exception as exc:  # noqa: BLE001 - every failure -> fmi2Error, logged
-            msg = str(exc) if isinstance(exc, FmuInputError) else f"{type(exc).__name__}: {exc}"
-            if self.failed != str(exc):
-                self.log(f"{self.instance_name}: {msg}", Fmi2Status.error)
-            report = _error_channel(self)
-            if report is not None:
-                # The native loader returns fmi2Error for this call; the
-                # instance stays usable (reset, terminate, free).
-                report()
-                return None
-            # No loader (plain pythonfmu binary): the exception becomes
-            # fmi2Fatal, after which pythonfmu has dropped its references.
-            _PYTHONFMU_KEEPALIVE.append((self, type(self), self._get_log_queue()))
-            raise
+            self._failure(exc)
+            return None
+
+    def _failure(self, exc):
+        """Log ``exc`` and make the current FMI call return fmi2Error (the
+        native loader's channel); without the loader, re-raise it."""
+        msg = str(exc) if isinstance(exc, FmuInputError) else f"{type(exc).__name__}: {exc}"
+        if self.failed != str(exc):
+            self.log(f"{self.instance_name}: {msg}", Fmi2Status.error)
+        report = _error_channel(self)
+        if report is not None:
+            # The native loader returns fmi2Error for this call; the
+            # instance stays usable (reset, terminate, free).
+            report()
+            return
+        # No loader (plain pythonfmu binary): the exception becomes
+        # fmi2Fatal, after which pythonfmu has dropped its references.
+        _PYTHONFMU_KEEPALIVE.append((self, type(self), self._get_log_queue()))
+        raise exc
+
+    def _refresh(self):
+        """Outputs from the current inputs (FEEDTHROUGH, after a set)."""
+        self._stale = False
+        self._guard(self.compute_outputs)
 
     # ------------------------------------------------ FMI entry points
     def set_real(self, vrs, values):
+        spec, vals = self._real_inputs, self.values
+        try:
+            for vr, x in zip(vrs, values):
+                name, lo, hi = spec[vr]
+                if lo <= x <= hi:
+                    vals[name] = float(x)
+                else:
+                    break
+            else:
+                if self.FEEDTHROUGH and self.initialized:
+                    self._stale = True
+                return
+        except (KeyError, TypeError):
+            pass
+        # Not a plain in-range Real input: the checked path (it sets the
+        # values in order again and reports the first bad one).
         self._guard(super().set_real, vrs, values)
         if self.FEEDTHROUGH and self.initialized:
-            self._guard(self.compute_outputs)
+            self._stale = True
+
+    def get_real(self, vrs):
+        if self._stale:
+            self._refresh()
+        vals, names = self.values, self._real_names
+        try:
+            return [vals[names[vr]] for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)  # raises for a non-Real reference
+
+    def get_integer(self, vrs):
+        if self._stale:
+            self._refresh()
+        return super().get_integer(vrs)
+
+    def get_boolean(self, vrs):
+        if self._stale:
+            self._refresh()
+        return super().get_boolean(vrs)
+
+    def get_string(self, vrs):
+        if self._stale:
+            self._refresh()
+        return super().get_string(vrs)
 
     def set_integer(self, vrs, values):
         self._guard(super().set_integer, vrs, values)
+        if self.FEEDTHROUGH and self.initialized:
+            self._stale = True
 
     def set_string(self, vrs, values):
         self._guard(super().set_string, vrs, values)
+        if self.FEEDTHROUGH and self.initialized:
+            self._stale = True
 
     def set_boolean(self, vrs, values):
         self._guard(super().set_boolean, vrs, values)
+        if self.FEEDTHROUGH and self.initialized:
+            self._stale = True
 
     def exit_initialization_mode(self):
         def init():
@@ -183,27 +271,35 @@ class TableSlave(Fmi2Slave):
                     self.values[v.name] = v.check(self.values[v.name])
             self._do_setup({n: self.values[n] for n in self.parameters})
             self.initialized = True
+            self._stale = False
             self.compute_outputs()
         self._guard(init)
 
     def do_step(self, current_time, step_size):
-        def step():
+        try:
             if not self.initialized:
                 raise FmuInputError("doStep called before exitInitializationMode")
-            if not (math.isfinite(step_size) and step_size > 0.0):
+            if not (step_size > 0.0 and step_size < math.inf):  # also rejects NaN
                 raise FmuInputError(f"step size {step_size!r} must be > 0")
             self.advance(current_time, step_size)
+            # the outputs after the step, from the inputs held over it
+            self._stale = False
             self.compute_outputs()
-            for name in self.outputs:
-                if not math.isfinite(self.values[name]):
-                    raise FmuInputError(
-                        f"output {name} became {self.values[name]!r} at t = "
-                        f"{current_time + step_size!r} s (unstable or invalid inputs)")
-        self._guard(step)
+            vals = self.values
+            if not math.isfinite(sum(map(vals.__getitem__, self.outputs))):
+                for name in self.outputs:  # find it (a finite sum can overflow)
+                    if not math.isfinite(vals[name]):
+                        raise FmuInputError(
+                            f"output {name} became {vals[name]!r} at t = "
+                            f"{current_time + step_size!r} s (unstable or invalid inputs)")
+        except Exception as exc:  # noqa: BLE001 - every failure -> fmi2Error, logged
+            self._failure(exc)
         return True
 
     # --------------------------------------------------------- state
     def _get_fmu_state(self):
+        if self._stale:
+            self._refresh()
         state = {"values": dict(self.values), "initialized": self.initialized}
         arrays = {}
         for name in self.state_arrays:
@@ -223,6 +319,7 @@ class TableSlave(Fmi2Slave):
             old = getattr(self, name, None)
             setattr(self, name, np.array(x, dtype=float) if isinstance(old, np.ndarray) else x)
         self.initialized = state["initialized"]
+        self._stale = False  # the saved outputs were consistent with the saved inputs
 
     def _do_setup(self, params):
         self.setup(params)
