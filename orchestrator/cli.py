@@ -21,7 +21,7 @@ __all__ = ["COMMANDS", "build_parser", "main"]
 
 #: Command modules under ``orchestrator.commands``, in --help order.
 COMMANDS = ("run", "vehicle", "modes", "spmd", "calibrate", "build_fmus", "export_ssp",
-            "validate", "transfer", "stability", "taguchi", "runup")
+            "validate", "transfer", "stability", "taguchi", "runup", "report")
 
 #: Exception types reported as a one-line user error (exit status 2).
 USER_ERRORS = (VehicleError, MultibodyError, CliError)

@@ -209,7 +209,8 @@ def _track(prev, cur):
     return {int(i): int(j) for i, j in zip(r, c) if M[i, j] > 0.2 or dist[i, j] < 0.05}
 
 
-def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None):
+def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None, scheduler="serial",
+                  progress=False):
     """Modes of the assembled system tracked over speed.
 
     Parameters
@@ -222,6 +223,14 @@ def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None):
         Instance -> parameters (tire and steering parameters matter; e.g.
         ``{"steering": {...hand parameters...}}``); default
         :func:`orchestrator.system.case_parameters`.
+    scheduler : "serial", None, str or distributed.Client
+        ``"serial"`` (default): the speeds one after the other, sharing the
+        speed-independent model; otherwise one :func:`eigen_analysis` task
+        per speed on dask (:func:`orchestrator.distributed.run_tasks`: None
+        a local cluster, an address or a Client an existing one).  Same
+        result either way.
+    progress : bool
+        Progress bar on stderr (distributed only).
 
     Returns
     -------
@@ -244,10 +253,15 @@ def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None):
 
     speeds = _check_speeds(speeds_kmh)
     ctx = _Context(vehicle)
-    analyses = []
-    for v in speeds:
-        c = case_parameters(speed_kmh=v) if case is None else case
-        analyses.append(eigen_analysis(vehicle, v, c, _ctx=ctx))
+    cases = [case_parameters(speed_kmh=v) if case is None else case for v in speeds]
+    if isinstance(scheduler, str) and scheduler == "serial":
+        analyses = [eigen_analysis(vehicle, v, c, _ctx=ctx) for v, c in zip(speeds, cases)]
+    else:
+        from .distributed import run_tasks
+
+        analyses = run_tasks(eigen_analysis, [(vehicle, float(v), c) for v, c in
+                                              zip(speeds, cases)],
+                             scheduler=scheduler, progress=progress, label="stability speeds")
 
     nv = len(speeds)
     tracks = []  # each: list of mode index per speed (None = absent)
