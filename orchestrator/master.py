@@ -138,6 +138,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import atomic_write_text  # noqa: F401 - re-exported for callers
+
 __all__ = ["Master", "MasterError", "Result", "Failure", "simulate", "ALGORITHMS",
            "EXTRAPOLATIONS", "DEFAULT_ALGORITHM", "DEFAULT_EXTRAPOLATION",
            "MODEL_EVALUATION_POINT", "DEFAULT_EVALUATION_POINT", "write_csv",
@@ -287,27 +289,6 @@ class Result:
         atomic_write_text(summ_path, json.dumps(jsonable(summ), indent=2, allow_nan=False)
                           + "\n")
         return {"csv": str(csv_path), "summary": str(summ_path)}
-
-
-def atomic_write_text(path, text):
-    """Write ``text`` to ``path`` through a temporary file in the same
-    folder and ``os.replace``."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def write_csv(path, t, columns, data):

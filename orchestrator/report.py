@@ -39,7 +39,6 @@ import io
 import math
 import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 
 __all__ = ["Paragraph", "Table", "Image", "Note", "Preformatted", "Raw", "Section",
@@ -346,19 +345,6 @@ def html_document(title, sections, subtitle="", meta=None, toc=True, footer=None
 def write_html(path, text):
     """Write ``text`` to ``path`` atomically (UTF-8); create the folder.
     Returns the path."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".html")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    from .files import atomic_write_text
+
+    return atomic_write_text(path, text)
