@@ -124,8 +124,11 @@ def test_cli_json(fmu_dir, tmp_path):
     # the 0 g run carries the 7 g residual: nonzero, and smaller than 40 g
     assert 0 < s["cases"][0]["peak_amplitude"] < s["cases"][1]["peak_amplitude"]
     assert s["settings"]["resolution_hz"] == pytest.approx(160 / 8192)
-    for k in ("campbell_png", "tracking_png", "spectrum_png", "time_png", "summary"):
+    for k in ("campbell_png", "tracking_png", "spectrum_png", "time_png", "summary",
+              "report_html"):
         assert os.path.getsize(s["files"][k]) > 0
+    html = open(s["files"]["report_html"]).read()
+    assert "Run-up" in html and "data:image/png;base64," in html and 'src="http' not in html
 
 
 @pytest.mark.parametrize("bad", [["--acceleration", "-1"], ["--masses", "a,b"],

@@ -129,3 +129,6 @@ def test_cli_json(tmp_path, fmu_dir):
     assert set(r["optimum"]) == {f["letter"] for f in r["factors"]}
     assert (out / "taguchi.json").exists() and (out / "taguchi_effects.png").exists()
     assert json.loads((out / "taguchi.json").read_text())["anova"] == r["anova"]
+    html = (out / "report.html").read_text()
+    assert "Taguchi L27" in html and "data:image/png;base64," in html
+    assert 'src="http' not in html  # self-contained

@@ -125,6 +125,13 @@ def run(args):
                           for c in res["cases"]]}
     summary["files"]["tracking_json"] = atomic_write_text(
         os.path.join(args.out, "tracking.json"), json.dumps(jsonable(tracking)) + "\n")
+    # The study's own self-contained report (tables, embedded plots).
+    from ..report import Section, html_document, write_html
+    from ..report_sections import runup_blocks
+    summary["files"]["report_html"] = write_html(
+        os.path.join(args.out, "report.html"),
+        html_document("shimmy-cosim run-up", [Section("Run-up", runup_blocks(res))],
+                      subtitle=summary["vehicle"]))
     summary["files"]["summary"] = os.path.join(args.out, "summary.json")
     atomic_write_text(summary["files"]["summary"],
                       json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")

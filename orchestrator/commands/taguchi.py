@@ -129,6 +129,14 @@ def run(args):
                 files["confirmation_png"] = comparison_png(
                     sp["before"], sp["after"], os.path.join(args.out, "confirmation.png"),
                     ("initial design", "Taguchi optimum"))
+    # The study's own self-contained report (tables, embedded plots).
+    from ..report import Section, html_document, write_html
+    from ..report_sections import taguchi_blocks
+    files["report_html"] = write_html(
+        os.path.join(args.out, "report.html"),
+        html_document("shimmy-cosim Taguchi L27",
+                      [Section("Taguchi L27", taguchi_blocks(rep, files.get("effects_png")))],
+                      subtitle=args.vehicle or "shipped default"))
     public = {k: v for k, v in rep.items() if not k.startswith("_")}
     files["json"] = os.path.join(args.out, "taguchi.json")
     public["files"] = files
