@@ -13,8 +13,9 @@ DEFAULT_OUT = os.path.join("out", "stability")
 
 
 def _errors():
+    from ..distributed import DistributedError, TaskError
     from ..stability import StabilityError
-    return (StabilityError,)
+    return (StabilityError, DistributedError, TaskError)
 
 
 ERRORS = _errors()
@@ -44,6 +45,8 @@ def register(subparsers):
     p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"folder for the PNG (default: {DEFAULT_OUT})")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG")
+    from ..distributed import add_scheduler_options
+    add_scheduler_options(p, "speeds")
     p.set_defaults(func=run)
 
 
@@ -84,8 +87,13 @@ def run(args):
     speeds = parse_speeds(args.speeds)
     if not (args.fmax == args.fmax and args.fmax > 0):
         raise CliError(f"--fmax {args.fmax!r}: allowed a frequency > 0 Hz")
+    from ..distributed import scheduler_from_args
+
     vehicle = load_vehicle_arg(args)
-    res = stability.stability_map(vehicle, speeds)
+    # One eigenanalysis task per speed: a local dask cluster by default
+    # (--serial for in-process), the same result either way.
+    res = stability.stability_map(vehicle, speeds, scheduler=scheduler_from_args(args),
+                                  progress=args.progress)
     pngs = []
     if not args.no_plots:
         pngs.append(stability.stability_png(res, os.path.join(args.out, "stability.png"),
