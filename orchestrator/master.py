@@ -162,7 +162,11 @@ DEFAULT_EVALUATION_POINT = 0.5
 #: ``rack_y`` is taken at the step start and ``rack_vy`` at the midpoint
 #: (in Gauss-Seidel the mean of the rack velocities at both ends, so the
 #: rack reaches its true end position to second order).
-MODEL_EVALUATION_POINT = {"Steering": {"rack_y": 0.0, "rack_vy": 0.5}}
+MODEL_EVALUATION_POINT = {"Steering": {"rack_y": 0.0, "rack_vy": 0.5},
+                          # the Suspension extrapolates its rack force itself
+                          # from the step start (F_rack_rate, rack coupling)
+                          "Suspension": {"F_rack": 0.0, "F_rack_rate": 0.0,
+                                         "F_rack_accel": 0.0}}
 
 ACCURACY_TABLE_DOC = """Measured accuracy (``benchmarks/accuracy_table.py``; shipped system,
 constant 120 km/h, ISO 8608 D, 40 g unbalance, seed 1, 10 s; relative RMS

@@ -12,14 +12,14 @@ The shimmy system: instances ``suspension``, ``tire_left``, ``tire_right``,
     suspension ── wheel-centre motion, toe, camber ──> tire_left / tire_right
     tire_* ── wheel-centre forces and moments ──> suspension
     suspension ── rack displacement and velocity ──> steering
-    steering ── rack force ──> suspension
+    steering ── rack force and its held-rack rate ──> suspension
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["Component", "Connection", "Experiment", "System", "shimmy_system",
+__all__ = ["Component", "Connection", "Experiment", "System", "shimmy_system", "rack_coupling",
            "SHIMMY_INSTANCES", "case_parameters"]
 
 
@@ -102,7 +102,9 @@ def _shimmy_connections():
             con.append(Connection(tire, f, "suspension", f"{f}_{side}"))
     con += [Connection("suspension", "rack_y", "steering", "rack_y"),
             Connection("suspension", "rack_vy", "steering", "rack_vy"),
-            Connection("steering", "F_rack", "suspension", "F_rack")]
+            Connection("steering", "F_rack", "suspension", "F_rack"),
+            Connection("steering", "F_rack_rate", "suspension", "F_rack_rate"),
+            Connection("steering", "F_rack_accel", "suspension", "F_rack_accel")]
     return con
 
 
@@ -143,6 +145,25 @@ def case_parameters(speed_kmh=120.0, road_class="D", unbalance_g=40.0, seed=1,
     return params
 
 
+def rack_coupling(vehicle=None, steering=None):
+    """The steering's rack-force Jacobian ``(dF_rack/d rack_y [N/m],
+    dF_rack/d rack_vy [N s/m])`` (its D matrix), bound to the Suspension
+    FMU's ``rack_coupling_*`` parameters: together with the connected
+    ``F_rack_rate`` the suspension then integrates the stiff shaft within
+    the step (see ``fmus/suspension/fmu.py``)."""
+    from fmus.steering import steering as steering_physics
+    from fmus.steering.fmu import PARAMETER_FIELDS
+
+    from .parameters import component_parameters
+
+    p = component_parameters("Steering", vehicle, steering or {})
+    ss = steering_physics.state_space(steering_physics.SteeringParameters(
+        **{f: p[n] for n, f in PARAMETER_FIELDS.items()}))
+    i = list(ss.outputs).index("F_rack")
+    return (float(ss.D[i, list(ss.inputs).index("rack_y")]),
+            float(ss.D[i, list(ss.inputs).index("rack_vy")]))
+
+
 def shimmy_system(fmu_paths, vehicle=None, case=None, experiment=None):
     """The shipped shimmy system.
 
@@ -168,6 +189,9 @@ def shimmy_system(fmu_paths, vehicle=None, case=None, experiment=None):
         if vehicle is not None:
             from fmus.framework.build import SPECS
             params.update(vehicle_parameters(vehicle, SPECS[models[inst]].slave_class().VARIABLES))
+        if inst == "suspension":
+            k, c = rack_coupling(vehicle, case.get("steering", {}))
+            params.update({"rack_coupling_stiffness": k, "rack_coupling_damping": c})
         params.update(case.get(inst, {}))
         comps.append(Component(inst, str(fmu_paths[models[inst]]), params))
     return System("shimmy", comps, _shimmy_connections(), experiment or Experiment())

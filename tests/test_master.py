@@ -38,12 +38,13 @@ def reference_10s():
 def test_default_scheme_matches_monolithic(fmu_paths, reference_10s):
     """The issue's case: 120 km/h, ISO D, 40 g, 10 s, default scheme.
 
-    Measured (benchmarks/accuracy_table.py): suspension.x_left 0.08 % at
-    1 ms; steering.steering_torque 1.80 % at 1 ms and 0.44 % at 0.5 ms.  The
-    torque is limited by the intermediate shaft (2000 N m/rad, 3.2e7 N/m at
-    the rack) that couples the Suspension's rack to the Steering's pinion
-    across the FMU boundary, explicitly: the 1 % torque target needs 0.5 ms
-    (see the master's module docstring)."""
+    Measured: suspension.x_left 0.064 % at 1 ms; steering.steering_torque
+    1.15 % at 1 ms (1.80 % before the rack coupling) and 0.30 % at 0.5 ms.
+    The torque is limited by the intermediate shaft (3.2e7 N/m at the rack)
+    between the Suspension's rack and the Steering's pinion: the Suspension
+    integrates it within the step from the steering's rack-force Jacobian
+    and held-rack rates, but the column's own motion is still extrapolated
+    (see the master's module docstring); the 1 % target needs 0.5 ms."""
     t, ref = reference_10s[1e-3]
     res = _run(fmu_paths, 10.0, 1e-3)
     assert res.complete
@@ -52,7 +53,7 @@ def test_default_scheme_matches_monolithic(fmu_paths, reference_10s):
     e_t = rel_rms(res[TORQUE], ref[TORQUE])
     print(f"default scheme at 1 ms: x_left {100 * e_x:.3f} %, torque {100 * e_t:.3f} %")
     assert e_x <= 0.01
-    assert e_t <= 0.025  # regression bound of the measured 1.8 %
+    assert e_t <= 0.015  # regression bound of the measured 1.15 %
     t, ref = reference_10s[5e-4]
     res = _run(fmu_paths, 10.0, 5e-4)
     e_t = rel_rms(res[TORQUE], ref[TORQUE])

@@ -146,11 +146,37 @@ def test_model_description_dependencies_and_units(fmu):
         deps = {u.variable.name: {d.name for d in (u.dependencies or [])} for u in s.md.outputs}
         assert deps == {"F_rack": {"rack_y", "rack_vy"}, "steering_torque": set(),
                         "steering_wheel_angle": set(), "steering_wheel_rate": set(),
-                        "steering_wheel_acceleration": set()}
+                        "steering_wheel_acceleration": set(),
+                        "F_rack_rate": {"rack_y", "rack_vy"},
+                        "F_rack_accel": {"rack_y", "rack_vy"}}
         assert all(v.unit for v in s.md.modelVariables if v.type == "Real")
         assert s.var["steering.c_factor_m_per_rev"].unit == "m/rev"
         assert s.md.coSimulation.canGetAndSetFMUstate
         assert s.md.coSimulation.canSerializeFMUstate
+    finally:
+        s.close()
+
+
+def test_held_rack_force_derivatives(fmu):
+    """F_rack_rate and F_rack_accel are the time derivatives of F_rack with
+    the rack held: checked by finite differences of the FMU's own output
+    over tiny steps (independent of how they are computed)."""
+    s = Session(fmu).init()
+    try:
+        for k in range(30):  # a non-trivial column state
+            t = k * 1e-3
+            s.set({"rack_y": 1e-3 * math.sin(60 * t), "rack_vy": 6e-2 * math.cos(60 * t)})
+            s.fmu.doStep(t, 1e-3)
+        s.set({"rack_vy": 0.0})  # rack held at its current position from here
+        f0, rate, acc = s.get(["F_rack", "F_rack_rate", "F_rack_accel"])
+        d = 1e-5
+        s.fmu.doStep(0.03, d)
+        f1 = s.get(["F_rack"])[0]
+        s.fmu.doStep(0.03 + d, d)
+        f2 = s.get(["F_rack"])[0]
+        # Differences over 1e-5 s: O(d) and O(d^2) terms far below the tolerances.
+        assert (f1 - f0) / d == pytest.approx(rate + acc * d / 2, rel=1e-3)
+        assert (f2 - 2 * f1 + f0) / d ** 2 == pytest.approx(acc, rel=2e-2)
     finally:
         s.close()
 

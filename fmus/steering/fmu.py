@@ -16,8 +16,9 @@ import numpy as np
 
 from ..framework.slave import FmuInputError, TableSlave
 from ..framework.variables import Var
-from .steering import (FEEDTHROUGH_STRUCTURE, INPUTS, OUTPUTS, SteeringIntegrator,
-                       SteeringParameterError, SteeringParameters)
+from .steering import (COUPLING_OUTPUTS, FEEDTHROUGH_STRUCTURE, INPUTS, OUTPUTS,
+                       SteeringIntegrator, SteeringParameterError, SteeringParameters,
+                       coupling_rows)
 
 #: FMU parameter name -> SteeringParameters field.
 PARAMETER_FIELDS = {
@@ -41,6 +42,7 @@ _P = dict(causality="parameter")
 VARIABLES = (
     tuple(Var(n, "input", u, d[0].upper() + d[1:]) for n, u, d in INPUTS)
     + tuple(Var(n, "output", u, d[0].upper() + d[1:]) for n, u, d in OUTPUTS)
+    + tuple(Var(n, "output", u, d[0].upper() + d[1:]) for n, u, d in COUPLING_OUTPUTS)
     + (
         # Start values and ranges: default_vehicle.toml [steering] and the
         # vehicle SCHEMA (fmus/suspension/vehicle.py), keys as named.
@@ -104,7 +106,10 @@ class Steering(TableSlave):
         # The same arithmetic as SteeringIntegrator.outputs/advance on plain
         # floats: 4 states, 2 inputs -- numpy's per-call cost would dominate.
         ss = self.model.ss
-        self._rows = tuple((name, *ss.C[i].tolist(), float(ss.D[i, 0]), float(ss.D[i, 1]))
+        Cc, Dc = coupling_rows(ss)
+        C, D = np.vstack([ss.C, Cc]), np.vstack([ss.D, Dc])
+        self._D = D
+        self._rows = tuple((name, *C[i].tolist(), float(D[i, 0]), float(D[i, 1]))
                            for i, name in enumerate(self.outputs))
         self._steps = {}
 
@@ -126,8 +131,10 @@ class Steering(TableSlave):
                            for a0, a1, a2, a3, gy, gv in m])
 
     def output_dependencies(self):
-        D = self.model.ss.D
-        deps = {o: list(FEEDTHROUGH_STRUCTURE[o]) for o in self.outputs}
+        D = self._D
+        structure = dict(FEEDTHROUGH_STRUCTURE)
+        structure.update({n: ["rack_y", "rack_vy"] for n, _, _ in COUPLING_OUTPUTS})
+        deps = {o: list(structure[o]) for o in self.outputs}
         # The structure must cover every nonzero of D (no hidden feedthrough).
         for i, o in enumerate(self.outputs):
             for j in np.flatnonzero(D[i]):

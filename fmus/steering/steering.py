@@ -110,7 +110,8 @@ from scipy.linalg import expm
 
 __all__ = ["SteeringParameters", "SteeringParameterError", "StateSpace", "INPUTS", "OUTPUTS",
            "STATES", "FEEDTHROUGH_STRUCTURE", "gear_ratio", "state_space",
-           "frequency_response", "foh_error_bound", "SteeringIntegrator"]
+           "frequency_response", "foh_error_bound", "SteeringIntegrator", "COUPLING_OUTPUTS",
+           "coupling_rows"]
 
 #: Input names, units and meaning (the FMU uses the same names).
 INPUTS = (("rack_y", "m", "rack displacement, positive towards +y (left)"),
@@ -264,6 +265,25 @@ def state_space(p: SteeringParameters | None = None) -> StateSpace:
                   B[3]])
     return StateSpace(A, B, C, D, STATES, tuple(n for n, _, _ in INPUTS),
                       tuple(n for n, _, _ in OUTPUTS))
+
+
+#: Coupling outputs (for a master that extrapolates the rack force): the
+#: first and second time derivatives of ``F_rack`` with the rack held.
+COUPLING_OUTPUTS = (
+    ("F_rack_rate", "N/s", "rate of the rack force with the rack held (the column's part of "
+                           "dF_rack/dt), for the suspension's rack coupling"),
+    ("F_rack_accel", "N/s2", "second time derivative of the rack force with the rack held"),
+)
+
+
+def coupling_rows(ss: StateSpace):
+    """C (2, 4) and D (2, 2) of :data:`COUPLING_OUTPUTS`: with the rack
+    inputs held, ``F = C_F x + D_F u`` has ``F' = C_F x'`` and
+    ``F'' = C_F A x'``, ``x' = A x + B u``."""
+    cf = ss.C[0]
+    C = np.vstack([cf @ ss.A, cf @ ss.A @ ss.A])
+    D = np.vstack([cf @ ss.B, cf @ ss.A @ ss.B])
+    return C, D
 
 
 def frequency_response(p: SteeringParameters | None, f_hz) -> dict:

@@ -5,6 +5,17 @@ Discretization (zero-order hold, exact for piecewise-constant inputs)::
 
     expm([[A, B], [0, 0]] h) = [[Ad, Bd], [0, I]],   x+ = Ad x + Bd u
 
+Rack coupling.  The steering's intermediate shaft is by far the stiffest
+link across an FMU boundary (about 3e7 N/m at the rack), so a rack force
+held over a step limits the accuracy.  Within a step the rack force is
+taken as ``F(tau) = F_rack + F_rack_rate tau + F_rack_accel tau^2 / 2 +
+k (y(tau) - y0) + c (v(tau) - v0)``: the steering's own rack-force Jacobian ``k``, ``c`` (parameters
+``rack_coupling_*``, its D matrix) acts implicitly inside this exact
+integrator, and the column's contribution moves at the steering's held-rack
+rate and second rate (inputs).  With all of them zero (defaults) this is the
+plain held rack force.  Exact for that input model via one augmented
+matrix exponential, cached per step size.
+
 cached per step size, so the result does not depend on how a master splits
 its steps.  Every numeric value of the vehicle data set is a parameter
 (vectors as ``key[1]``, ``key[2]``, ``key[3]``); the model is rebuilt from
@@ -55,10 +66,26 @@ def _parameter_vars():
     return tuple(out)
 
 
+#: Rack coupling (see the module docstring): the rack force's rate with the
+#: rack held and the connected steering's rack-force Jacobian.
+COUPLING = (
+    Var("F_rack_rate", "input", "N/s",
+        "Rate of the rack force with the rack held (the steering's F_rack_rate); the rack "
+        "force within a step is F_rack + F_rack_rate tau + k (y - y0) + c (v - v0)"),
+    Var("F_rack_accel", "input", "N/s2",
+        "Second rate of the rack force with the rack held (the steering's F_rack_accel): "
+        "adds F_rack_accel tau^2 / 2 within a step"),
+    Var("rack_coupling_stiffness", "parameter", "N/m",
+        "k = dF_rack/d rack_y of the connected steering (<= 0; 0: none)", start=0.0, max=0.0),
+    Var("rack_coupling_damping", "parameter", "N.s/m",
+        "c = dF_rack/d rack_vy of the connected steering (<= 0; 0: none)", start=0.0, max=0.0),
+)
+
 VARIABLES = (
     tuple(Var(n, "input", u, d) for n, u, d in INPUTS)
     + tuple(Var(n, "output", u, d) for n, u, d in OUTPUTS)
     + _parameter_vars()
+    + COUPLING
 )
 
 
@@ -88,22 +115,38 @@ class Suspension(TableSlave):
             raise FmuInputError(str(exc)) from None
         self.ss = state_space_matrices(sus)
         self.x = np.zeros(self.ss.A.shape[0])
-        self.u = np.zeros(len(self.inputs))
+        self.u = np.zeros(len(self.ss.inputs))
         self._disc = {}
+        self._k = params["rack_coupling_stiffness"]
+        self._c = params["rack_coupling_damping"]
+        self._ir = self.ss.inputs.index("F_rack")
+        self._cy = self.ss.C[self.ss.outputs.index("rack_y")]
+        self._cv = self.ss.C[self.ss.outputs.index("rack_vy")]
 
     def _discrete(self, h):
+        """Exact step matrices for ``z = [x, s, r, a]``: rack force ``F = s
+        + k (y - y0) + c (v - v0)``, ``s' = r``, ``r' = a`` (held-rack rate
+        and second rate), other inputs held:
+        ``x+ = Ad x + Bs s0 + Br r + Ba a + Bd u``."""
         d = self._disc.get(h)
         if d is None:
-            n, m = self.ss.B.shape
-            E = np.zeros((n + m, n + m))
-            E[:n, :n] = self.ss.A
-            E[:n, n:] = self.ss.B
+            A, B = self.ss.A, self.ss.B
+            n, m = B.shape
+            br = B[:, self._ir]
+            E = np.zeros((n + 3 + m, n + 3 + m))
+            E[:n, :n] = A + np.outer(br, self._k * self._cy + self._c * self._cv)
+            E[:n, n] = br
+            E[n, n + 1] = 1.0
+            E[n + 1, n + 2] = 1.0
+            E[:n, n + 3:] = B
+            E[:n, n + 3 + self._ir] = 0.0  # the rack force enters through s
             F = expm(E * h)
-            d = self._disc[h] = (F[:n, :n].copy(), F[:n, n:].copy())
+            d = self._disc[h] = (F[:n, :n].copy(), F[:n, n].copy(), F[:n, n + 1].copy(),
+                                 F[:n, n + 2].copy(), F[:n, n + 3:].copy())
         return d
 
     def _read_inputs(self):
-        for i, name in enumerate(self.inputs):
+        for i, name in enumerate(self.ss.inputs):
             self.u[i] = self.values[name]
 
     def compute_outputs(self):
@@ -113,13 +156,16 @@ class Suspension(TableSlave):
             self.values[name] = float(val)
 
     def advance(self, t, h):
-        Ad, Bd = self._discrete(h)
+        Ad, Bs, Br, Ba, Bd = self._discrete(h)
         self._read_inputs()
-        self.x = Ad @ self.x + Bd @ self.u
+        x = self.x
+        s0 = self.u[self._ir] - self._k * (self._cy @ x) - self._c * (self._cv @ x)
+        self.x = (Ad @ x + Bs * s0 + Br * self.values["F_rack_rate"]
+                  + Ba * self.values["F_rack_accel"] + Bd @ self.u)
 
     def output_dependencies(self):
         ft = self.ss.feedthrough
-        return {o: [self.inputs[j] for j in np.flatnonzero(ft[i])]
+        return {o: [self.ss.inputs[j] for j in np.flatnonzero(ft[i])]
                 for i, o in enumerate(self.outputs)}
 
     # Tie-rod forces have direct feedthrough of the wheel forces.
