@@ -67,28 +67,34 @@ constant 120 km/h, ISO 8608 D, 40 g unbalance, seed 1, 10 s; relative RMS
 error against the monolithic LTI reference on the same grid, torque /
 x_left; "unstable": the run diverges)::
 
-    scheme                   2 ms       1 ms             0.5 ms            0.25 ms            order
-    jacobi none|lin|quad     unstable   unstable         unstable          unstable           -
-    gauss-seidel none        unstable   unstable         unstable          1.81 % / 0.36 %    -
-    gauss-seidel linear      unstable   2.44 % / 0.19 %  0.60 % / 0.046 %  0.148 % / 0.012 %  2.02
-    gauss-seidel quadratic   unstable   1.80 % / 0.076 % 0.44 % / 0.019 %  0.108 % / 0.005 %  2.03
+    scheme                   2 ms              1 ms              0.5 ms             0.25 ms             order
+    jacobi none|lin|quad     unstable          unstable          unstable           unstable            -
+    gauss-seidel none        16.3 % / 2.91 %   5.97 % / 1.38 %   2.47 % / 0.672 %   1.12 % / 0.333 %    1.29
+    gauss-seidel linear      4.33 % / 0.548 %  1.28 % / 0.14 %   0.333 % / 0.035 %  0.084 % / 0.0088 %  1.90
+    gauss-seidel quadratic   3.88 % / 0.221 %  1.15 % / 0.064 %  0.301 % / 0.017 %  0.076 % / 0.0044 %  1.89
 
-Largest stable step (2 s runs, candidates 0.25-5 ms): gauss-seidel linear
-and quadratic 1 ms (2 ms diverges); gauss-seidel none 0.25 ms; Jacobi none
-below 0.25 ms, Jacobi linear/quadratic 0.25 ms over 2 s but diverging over
-10 s.  What limits the step is the intermediate shaft (2000 N m/rad, i.e.
-3.2e7 N/m at the rack): it couples the Suspension's rack to the Steering's
-pinion across the FMU boundary, a stiff direct-feedthrough loop (rack-pinion
-mode at a few hundred Hz, ``omega h`` about 2 at 1 ms).  Jacobi delays it
-by a step and is unstable; Gauss-Seidel removes the delay.  The same loop
-dominates the torque error at 1 ms (error in the 12-20 Hz steer resonance);
-with a 10x softer shaft the Gauss-Seidel linear error at 1 ms is 0.5 %.
+(with the Suspension's rack coupling: F_rack_rate, F_rack_accel and the
+steering's rack-force Jacobian; before it the default gave 1.80 % / 0.076 %
+at 1 ms and diverged at 2 ms.)
 
-Evaluation point of the zero-order-hold inputs (Suspension, Tires;
-gauss-seidel linear, 1 ms, torque): 0 unstable, 0.5 2.44 %, 1 6.63 %; the
-Steering's rack_vy at the step start instead of the midpoint: 3.34 %.
+Largest stable step (2 s runs, candidates 0.25-5 ms): 2 ms for every
+Gauss-Seidel variant (with the rack coupling; 1 ms before it), 0.25 ms for
+Jacobi (diverging over 10 s).  What limits the step is the intermediate
+shaft (2000 N m/rad, i.e. 3.2e7 N/m at the rack): it couples the
+Suspension's rack to the Steering's pinion across the FMU boundary, a stiff
+direct-feedthrough loop.  Jacobi delays it by a step and is unstable;
+Gauss-Seidel removes the delay, and the Suspension integrates the shaft
+within the step from the Steering's rack-force Jacobian and held-rack rates.
+The column's own motion within a step is still extrapolated: that dominates
+the torque error at 1 ms.
 
-Default: ``gauss-seidel`` + ``quadratic`` (most accurate, stable at 1 ms).
+Evaluation point of every zero-order-hold input at once (Suspension, Tires,
+including the Suspension's F_rack, which the rack coupling needs at the step
+start; gauss-seidel linear, 1 ms, torque): 0 3.38 %, 0.5 4.31 %, 1 7.85 %;
+the defaults of :data:`MODEL_EVALUATION_POINT` (F_rack at 0, the rest at
+0.5) give 1.28 %; the Steering's rack_vy at the step start: 2.51 %.
+
+Default: ``gauss-seidel`` + ``quadratic`` (most accurate, stable up to 2 ms).
 
 Multirate: a component with ``step_ratio = r`` steps every ``r`` base steps
 with step ``r h``; others see its samples at its own communication points
@@ -179,22 +185,24 @@ x_left; "unstable": the run diverges)::
     gauss-seidel linear      unstable   2.44 % / 0.19 %  0.60 % / 0.046 %  0.148 % / 0.012 %  2.02
     gauss-seidel quadratic   unstable   1.80 % / 0.076 % 0.44 % / 0.019 %  0.108 % / 0.005 %  2.03
 
-Largest stable step (2 s runs, candidates 0.25-5 ms): gauss-seidel linear
-and quadratic 1 ms (2 ms diverges); gauss-seidel none 0.25 ms; Jacobi none
-below 0.25 ms, Jacobi linear/quadratic 0.25 ms over 2 s but diverging over
-10 s.  What limits the step is the intermediate shaft (2000 N m/rad, i.e.
-3.2e7 N/m at the rack): it couples the Suspension's rack to the Steering's
-pinion across the FMU boundary, a stiff direct-feedthrough loop (rack-pinion
-mode at a few hundred Hz, ``omega h`` about 2 at 1 ms).  Jacobi delays it
-by a step and is unstable; Gauss-Seidel removes the delay.  The same loop
-dominates the torque error at 1 ms (error in the 12-20 Hz steer resonance);
-with a 10x softer shaft the Gauss-Seidel linear error at 1 ms is 0.5 %.
+Largest stable step (2 s runs, candidates 0.25-5 ms): 2 ms for every
+Gauss-Seidel variant (with the rack coupling; 1 ms before it), 0.25 ms for
+Jacobi (diverging over 10 s).  What limits the step is the intermediate
+shaft (2000 N m/rad, i.e. 3.2e7 N/m at the rack): it couples the
+Suspension's rack to the Steering's pinion across the FMU boundary, a stiff
+direct-feedthrough loop.  Jacobi delays it by a step and is unstable;
+Gauss-Seidel removes the delay, and the Suspension integrates the shaft
+within the step from the Steering's rack-force Jacobian and held-rack rates.
+The column's own motion within a step is still extrapolated: that dominates
+the torque error at 1 ms.
 
-Evaluation point of the zero-order-hold inputs (Suspension, Tires;
-gauss-seidel linear, 1 ms, torque): 0 unstable, 0.5 2.44 %, 1 6.63 %; the
-Steering's rack_vy at the step start instead of the midpoint: 3.34 %.
+Evaluation point of every zero-order-hold input at once (Suspension, Tires,
+including the Suspension's F_rack, which the rack coupling needs at the step
+start; gauss-seidel linear, 1 ms, torque): 0 3.38 %, 0.5 4.31 %, 1 7.85 %;
+the defaults of :data:`MODEL_EVALUATION_POINT` (F_rack at 0, the rest at
+0.5) give 1.28 %; the Steering's rack_vy at the step start: 2.51 %.
 
-Default: ``gauss-seidel`` + ``quadratic`` (most accurate, stable at 1 ms)."""
+Default: ``gauss-seidel`` + ``quadratic`` (most accurate, stable up to 2 ms)."""
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _HIST = 3  # samples kept per output (quadratic extrapolation needs 3)
