@@ -156,7 +156,7 @@ EXTRAPOLATIONS = ("none", "linear", "quadratic")
 _DEGREE = {"none": 0, "linear": 1, "quadratic": 2}
 
 #: The default scheme: the most accurate combination that stays stable
-#: (see ACCURACY_TABLE_DOC).
+#: (see the measured table in the module docstring).
 DEFAULT_ALGORITHM = "gauss-seidel"
 DEFAULT_EXTRAPOLATION = "quadratic"
 
@@ -173,36 +173,6 @@ MODEL_EVALUATION_POINT = {"Steering": {"rack_y": 0.0, "rack_vy": 0.5},
                           # from the step start (F_rack_rate, rack coupling)
                           "Suspension": {"F_rack": 0.0, "F_rack_rate": 0.0,
                                          "F_rack_accel": 0.0}}
-
-ACCURACY_TABLE_DOC = """Measured accuracy (``benchmarks/accuracy_table.py``; shipped system,
-constant 120 km/h, ISO 8608 D, 40 g unbalance, seed 1, 10 s; relative RMS
-error against the monolithic LTI reference on the same grid, torque /
-x_left; "unstable": the run diverges)::
-
-    scheme                   2 ms       1 ms             0.5 ms            0.25 ms            order
-    jacobi none|lin|quad     unstable   unstable         unstable          unstable           -
-    gauss-seidel none        unstable   unstable         unstable          1.81 % / 0.36 %    -
-    gauss-seidel linear      unstable   2.44 % / 0.19 %  0.60 % / 0.046 %  0.148 % / 0.012 %  2.02
-    gauss-seidel quadratic   unstable   1.80 % / 0.076 % 0.44 % / 0.019 %  0.108 % / 0.005 %  2.03
-
-Largest stable step (2 s runs, candidates 0.25-5 ms): 2 ms for every
-Gauss-Seidel variant (with the rack coupling; 1 ms before it), 0.25 ms for
-Jacobi (diverging over 10 s).  What limits the step is the intermediate
-shaft (2000 N m/rad, i.e. 3.2e7 N/m at the rack): it couples the
-Suspension's rack to the Steering's pinion across the FMU boundary, a stiff
-direct-feedthrough loop.  Jacobi delays it by a step and is unstable;
-Gauss-Seidel removes the delay, and the Suspension integrates the shaft
-within the step from the Steering's rack-force Jacobian and held-rack rates.
-The column's own motion within a step is still extrapolated: that dominates
-the torque error at 1 ms.
-
-Evaluation point of every zero-order-hold input at once (Suspension, Tires,
-including the Suspension's F_rack, which the rack coupling needs at the step
-start; gauss-seidel linear, 1 ms, torque): 0 3.38 %, 0.5 4.31 %, 1 7.85 %;
-the defaults of :data:`MODEL_EVALUATION_POINT` (F_rack at 0, the rest at
-0.5) give 1.28 %; the Steering's rack_vy at the step start: 2.51 %.
-
-Default: ``gauss-seidel`` + ``quadratic`` (most accurate, stable up to 2 ms)."""
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _HIST = 3  # samples kept per output (quadratic extrapolation needs 3)
