@@ -101,15 +101,20 @@ def _fmt_start(var):
     return repr(float(var.start))
 
 
-def model_description_xml(old_xml: bytes, variables, dependencies) -> bytes:
+def model_description_xml(old_xml: bytes, variables, dependencies,
+                          interpolate_inputs=False) -> bytes:
     """Complete pythonfmu's modelDescription from the variable table.
 
     ``dependencies``: output name -> list of input names (direct feedthrough).
+    ``interpolate_inputs``: declare ``canInterpolateInputs`` (the slave reads
+    input derivatives, which only the native loader implements).
     """
     old = ET.fromstring(old_xml)
     root = ET.Element("fmiModelDescription", dict(old.attrib))
     cs = old.find("CoSimulation")
     if cs is not None:  # schema order: CoSimulation, UnitDefinitions, ...
+        if interpolate_inputs:
+            cs.set("canInterpolateInputs", "true")
         root.append(cs)
     units_used = sorted({v.unit for v in variables if v.kind == "Real"})
     ud = ET.SubElement(root, "UnitDefinitions")
@@ -235,7 +240,8 @@ def build_fmu(model: str, out_dir, native_loader=True, start_values=None) -> Pat
             md = z.read("modelDescription.xml")
         variables = [dataclasses.replace(v, start=starts[v.name]) if v.name in starts else v
                      for v in cls.VARIABLES]
-        replace = {"modelDescription.xml": model_description_xml(md, variables, deps)}
+        replace = {"modelDescription.xml": model_description_xml(
+            md, variables, deps, interpolate_inputs=cls.INTERPOLATE_INPUTS and native_loader)}
         add = {}
         readme = FMUS_DIR / spec.folder / "README.md"
         if readme.exists():

@@ -63,13 +63,14 @@ _PYTHONFMU_KEEPALIVE = []
 _CHANNELS = {}
 
 
-def _error_channel(slave):
-    """``shimmy_fmu_report_error`` of the FMU's native loader (see
+def _loader_function(slave, name, restype, argtypes):
+    """Function ``name`` of the FMU's native loader (see
     ``native/loader.c``), or None when the FMU runs without it."""
     res = getattr(slave, "resources", None)
     if not res:
         return None
-    if res not in _CHANNELS:
+    key = (res, name)
+    if key not in _CHANNELS:
         import ctypes
         import platform
         func = None
@@ -77,13 +78,25 @@ def _error_channel(slave):
             lib = os.path.join(os.path.dirname(os.path.abspath(res)), "binaries", "linux64",
                                f"{type(slave).__name__}.so")
             try:
-                func = getattr(ctypes.CDLL(lib), "shimmy_fmu_report_error")
-                func.restype = None
-                func.argtypes = []
+                func = getattr(ctypes.CDLL(lib), name)
+                func.restype = restype
+                func.argtypes = argtypes
             except (OSError, AttributeError):
                 func = None
-        _CHANNELS[res] = func
-    return _CHANNELS[res]
+        _CHANNELS[key] = func
+    return _CHANNELS[key]
+
+
+def _error_channel(slave):
+    """``shimmy_fmu_report_error`` of the native loader, or None."""
+    return _loader_function(slave, "shimmy_fmu_report_error", None, [])
+
+
+def _derivative_channel(slave):
+    """``shimmy_fmu_input_derivative`` of the native loader, or None."""
+    import ctypes
+    return _loader_function(slave, "shimmy_fmu_input_derivative", ctypes.c_int,
+                            [ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_double)])
 
 
 def _start_overrides(cls):
@@ -113,6 +126,9 @@ class TableSlave(Fmi2Slave):
     license = "MIT"
     version = "0.1.0"
     state_arrays: tuple = ()
+    #: True: the FMU declares ``canInterpolateInputs`` and its ``advance``
+    #: reads the master's input derivatives with :meth:`input_derivative`.
+    INTERPOLATE_INPUTS = False
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -127,6 +143,7 @@ class TableSlave(Fmi2Slave):
         self.initialized = False
         self.failed = None
         self._setup_params = None
+        self._der_read = None
         for v in self.VARIABLES:
             self.register_variable(_KIND[v.kind](
                 v.name, causality=getattr(Fmi2Causality, v.causality),
@@ -167,6 +184,27 @@ class TableSlave(Fmi2Slave):
     def p(self, name):
         """Value of a variable by name."""
         return self.values[name]
+
+    def input_derivative(self, name, order):
+        """Time derivative of order ``order`` (>= 1) of Real input ``name``
+        at the step start, as the master set it for the running step with
+        ``fmi2SetRealInputDerivatives``; 0.0 when it set none (or the FMU
+        runs without the native loader, which implements that call).  Call
+        it from :meth:`advance` only: the loader forgets the derivatives
+        when the step ends."""
+        if self._der_read is None:
+            import ctypes
+            func = _derivative_channel(self)
+            buf = ctypes.c_double(0.0)
+            ref = ctypes.byref(buf)
+            vrs = {sv.name: vr for vr, sv in self.vars.items()}
+            if func is None:
+                self._der_read = lambda n, k: 0.0
+            else:
+                def read(n, k):
+                    return buf.value if func(vrs[n], k, ref) else 0.0
+                self._der_read = read
+        return self._der_read(name, order)
 
     def fail(self, message):
         """Log ``message`` as an error; the FMI call then returns fmi2Error."""

@@ -24,6 +24,9 @@
  *      strips "file://" and decodes %20; hosts also send file:/path,
  *      file://localhost/path or other %XX escapes).
  *
+ *   5. implements fmi2SetRealInputDerivatives, which pythonfmu lacks (see
+ *      "Input derivatives" below).
+ *
  * pythonfmu's re-instantiation refcount bug (findClass Py_DECREFs the
  * borrowed module dict) is worked around in the slave script written by
  * build.py, which works in every host, so it is not repeated here.
@@ -460,6 +463,75 @@ static int uri_to_path(const char *uri, char *out, size_t len) {
     return 0;
 }
 
+/* ---- Input derivatives ------------------------------------------------
+ * FMI 2.0 lets a master that knows how its coupling signals evolve pass their
+ * time derivatives at the step start (fmi2SetRealInputDerivatives, for FMUs
+ * with canInterpolateInputs="true"); the FMU then uses the Taylor polynomial
+ * u(t_c + tau) = u + u' tau + u'' tau^2 / 2 + ... over the step.  pythonfmu
+ * has no such call, so the loader keeps the values per instance and, while
+ * the next fmi2DoStep runs, lets the slave read them through
+ * shimmy_fmu_input_derivative() (ctypes, same thread, like the error
+ * channel).  They apply to that one step: the loader forgets them when
+ * fmi2DoStep returns, so a master that stops sending them gets the plain
+ * (zero-derivative) behaviour again, never stale values. */
+#define SHIMMY_MAX_DERIVATIVES 64
+
+typedef struct DerTable {
+    fmi2Component c;
+    size_t n;
+    fmi2ValueReference vr[SHIMMY_MAX_DERIVATIVES];
+    fmi2Integer order[SHIMMY_MAX_DERIVATIVES];
+    fmi2Real value[SHIMMY_MAX_DERIVATIVES];
+    struct DerTable *next;
+} DerTable;
+
+static DerTable *g_ders = NULL;           /* guarded by g_lock */
+static __thread DerTable *g_step_ders;    /* the table of the running doStep */
+
+static DerTable *der_table(fmi2Component c, int create) {
+    pthread_mutex_lock(&g_lock);
+    DerTable *t = g_ders;
+    while (t && t->c != c) t = t->next;
+    if (!t && create) {
+        t = calloc(1, sizeof *t);
+        if (t) {
+            t->c = c;
+            t->next = g_ders;
+            __atomic_store_n(&g_ders, t, __ATOMIC_RELEASE);
+        }
+    }
+    pthread_mutex_unlock(&g_lock);
+    return t;
+}
+
+static void der_free(fmi2Component c) {
+    pthread_mutex_lock(&g_lock);
+    for (DerTable **p = &g_ders; *p; p = &(*p)->next) {
+        if ((*p)->c == c) {
+            DerTable *t = *p;
+            *p = t->next;
+            free(t);
+            break;
+        }
+    }
+    pthread_mutex_unlock(&g_lock);
+}
+
+/* 1 and *out = the derivative of that order set for the running step, else 0. */
+__attribute__((visibility("default"))) int shimmy_fmu_input_derivative(
+    unsigned int vr, int order, double *out)
+{
+    DerTable *t = g_step_ders;
+    if (!t) return 0;
+    for (size_t i = 0; i < t->n; i++) {
+        if (t->vr[i] == vr && t->order[i] == order) {
+            *out = t->value[i];
+            return 1;
+        }
+    }
+    return 0;
+}
+
 /* ---- exported FMI functions ------------------------------------------ */
 
 FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -490,6 +562,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
 
 FMI2_Export void fmi2FreeInstance(fmi2Component c) {
     if (!ready() || !c) return;
+    der_free(c);
     F.FreeInstance(c);
     if (g_we_initialized) { /* nobody finalizes our interpreter: flush its output now */
         int gil = P.GILStateEnsure();
@@ -564,13 +637,45 @@ FWD(DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMU
 FWD(GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
                                fmi2Real dz[]), (c, u, nu, z, nz, dv, dz))
-FWD(SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                              const fmi2Integer order[], const fmi2Real v[]),
-    (c, vr, n, order, v))
 FWD(GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                const fmi2Integer order[], fmi2Real v[]), (c, vr, n, order, v))
-FWD(DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior),
-    (c, t, h, noSetPrior))
+FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                   size_t n, const fmi2Integer order[],
+                                                   const fmi2Real value[]) {
+    if (!ready() || !c) return fmi2Error;
+    if (n == 0) return fmi2OK;
+    if (!vr || !order || !value) return fmi2Error;
+    DerTable *t = der_table(c, 1);
+    if (!t) return fmi2Error;
+    for (size_t i = 0; i < n; i++) {
+        if (order[i] < 1) return fmi2Error; /* order 0 is the value: fmi2SetReal */
+        size_t j = 0;
+        while (j < t->n && !(t->vr[j] == vr[i] && t->order[j] == order[i])) j++;
+        if (j == t->n) {
+            if (t->n == SHIMMY_MAX_DERIVATIVES) return fmi2Error;
+            t->n++;
+            t->vr[j] = vr[i];
+            t->order[j] = order[i];
+        }
+        t->value[j] = value[i];
+    }
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
+                                  fmi2Boolean noSetPrior) {
+    fmi2Status st;
+    if (!ready() || !F.DoStep) return fmi2Error;
+    DerTable *d = __atomic_load_n(&g_ders, __ATOMIC_ACQUIRE) ? der_table(c, 0) : NULL;
+    g_error_reported = 0;
+    g_step_ders = d;
+    st = F.DoStep(c, t, h, noSetPrior);
+    g_step_ders = NULL;
+    if (d) d->n = 0; /* consumed by this step */
+    if (g_error_reported && st < fmi2Error) st = fmi2Error;
+    g_error_reported = 0;
+    return st;
+}
 FWD(CancelStep, (fmi2Component c), (c))
 FWD(GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))
 FWD(GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))
