@@ -181,6 +181,122 @@ def test_held_rack_force_derivatives(fmu):
         s.close()
 
 
+# ------------------------------------------------------------ input derivatives
+def _cubic(t):
+    """Rack motion y = c0 + c1 t + c2 t^2/2 + c3 t^3/6 [m] and its
+    derivatives (velocity, acceleration, jerk) at ``t`` [s]."""
+    c0, c1, c2, c3 = 2e-4, 3e-3, -0.4, 60.0
+    return (c0 + c1 * t + c2 * t * t / 2 + c3 * t ** 3 / 6, c1 + c2 * t + c3 * t * t / 2,
+            c2 + c3 * t, c3)
+
+
+def _run_cubic(fmu, h, T, derivatives=True):
+    s = Session(fmu).init(VARIANT)
+    try:
+        vr_v = s.vr["rack_vy"]
+        n = int(round(T / h))
+        for k in range(n):
+            t = k * h
+            y, v, a, j = _cubic(t)
+            s.set({"rack_y": y, "rack_vy": v})
+            if derivatives:
+                s.fmu.setRealInputDerivatives([vr_v, vr_v], [1, 2], [a, j])
+            s.fmu.doStep(t, h)
+        return np.array(s.get(OUT[1:]))
+    finally:
+        s.close()
+
+
+def test_declares_can_interpolate_inputs(fmu):
+    import fmpy
+    assert fmpy.read_model_description(str(fmu)).coSimulation.canInterpolateInputs is True
+
+
+def test_input_derivatives_integrate_cubic_rack_exactly(fmu):
+    """A rack moving as a cubic, with its acceleration and jerk passed as
+    the first and second derivatives of rack_vy: the FMU's state after 40 ms
+    equals an independent tight-tolerance ODE solution (scipy's DOP853 on
+    the state space with the same cubic), at 1 ms and at 0.25 ms steps --
+    exact for this input, so independent of the step -- while the tangent
+    line (no derivatives) is visibly off."""
+    from scipy.integrate import solve_ivp
+
+    T = 0.04
+    ss = state_space(_params(VARIANT))
+
+    def rhs(t, x):
+        y, v, _, _ = _cubic(t)
+        return ss.A @ x + ss.B @ np.array([y, v])
+
+    sol = solve_ivp(rhs, (0.0, T), np.zeros(4), method="DOP853", rtol=1e-12, atol=1e-16)
+    x = sol.y[:, -1]
+    y, v, _, _ = _cubic(T)
+    truth = (ss.C @ x + ss.D @ np.array([y, v]))[1:]    # state-only outputs
+    scale = np.abs(truth)
+    for h in (1e-3, 2.5e-4):
+        got = _run_cubic(fmu, h, T)
+        # DOP853 at rtol 1e-12 and expm round-off: 1e-8 of each output is far
+        # above both and far below the tangent line's error (next assert).
+        np.testing.assert_allclose(got, truth, rtol=1e-8, atol=1e-12 * scale.max())
+    tangent = _run_cubic(fmu, 1e-3, T, derivatives=False)
+    assert np.max(np.abs(tangent - truth) / scale) > 1e-4
+
+
+def test_input_derivatives_apply_to_one_step(fmu):
+    """Derivatives set before a doStep are used by that step only: a second
+    step without new ones is the plain tangent step (same as setting them to
+    zero explicitly)."""
+    h = 1e-3
+    runs = []
+    for explicit_zero in (False, True):
+        s = Session(fmu).init()
+        try:
+            vr_v = s.vr["rack_vy"]
+            s.set({"rack_y": 1e-3, "rack_vy": 0.02})
+            s.fmu.setRealInputDerivatives([vr_v, vr_v], [1, 2], [5.0, 300.0])
+            s.fmu.doStep(0.0, h)
+            if explicit_zero:
+                s.fmu.setRealInputDerivatives([vr_v, vr_v], [1, 2], [0.0, 0.0])
+            s.fmu.doStep(h, h)
+            runs.append(s.get(OUT))
+        finally:
+            s.close()
+    assert runs[0] == runs[1]
+    # and the first step did use them
+    s = Session(fmu).init()
+    try:
+        s.set({"rack_y": 1e-3, "rack_vy": 0.02})
+        s.fmu.doStep(0.0, h)
+        s.fmu.doStep(h, h)
+        assert s.get(OUT) != runs[0]
+    finally:
+        s.close()
+
+
+def test_input_derivative_of_order_zero_is_an_error(fmu):
+    s = Session(fmu).init()
+    try:
+        with pytest.raises(FMICallException) as exc:
+            s.fmu.setRealInputDerivatives([s.vr["rack_vy"]], [0], [1.0])
+        assert exc.value.status == fmi2Error
+        s.fmu.doStep(0.0, 1e-3)  # still usable
+    finally:
+        s.close()
+
+
+def test_cubic_step_split_invariance():
+    """For a rack moving as a cubic, one step equals any split (the
+    polynomial re-expanded at the split point)."""
+    h, h1 = 2e-3, 0.7e-3
+    one = SteeringIntegrator(_params(VARIANT))
+    y, v, a, j = _cubic(0.0)
+    one.advance(y, v, h, a, j)
+    split = SteeringIntegrator(_params(VARIANT))
+    split.advance(y, v, h1, a, j)
+    split.advance(*_cubic(h1)[:2], h - h1, *_cubic(h1)[2:])
+    np.testing.assert_allclose(split.x, one.x, rtol=1e-10, atol=1e-14 * np.abs(one.x).max())
+
+
 # ------------------------------------------------------------ (c) feedthrough
 def test_direct_feedthrough_without_step(fmu):
     p = _params()

@@ -1,6 +1,8 @@
 """Steering FMU: the linear steering-column model of :mod:`.steering` driven
 by the rack, integrated exactly for a rack moving linearly over each step
-(first-order hold from the rack displacement and velocity inputs).
+(first-order hold from the rack displacement and velocity inputs), or as a
+cubic when the master sets the first and second derivatives of ``rack_vy``
+(``canInterpolateInputs``, ``fmi2SetRealInputDerivatives``).
 
 This slave maps FMI variables to the physics and nothing more.  It is
 self-contained: it ships only this folder and the framework and never
@@ -92,8 +94,10 @@ class Steering(TableSlave):
     VARIABLES = VARIABLES
     DESCRIPTION = ("Linear steering column of shimmy-cosim (rack and pinion, intermediate "
                    "shaft, column, torsion bar, steering wheel, linear EPS assist, optional "
-                   "driver hands), exact first-order-hold integration")
+                   "driver hands), exact integration of a linear rack motion over each step, "
+                   "or a cubic one from the input derivatives of rack_vy")
     FEEDTHROUGH = True  # F_rack depends directly on rack_y and rack_vy
+    INTERPOLATE_INPUTS = True  # rack acceleration and jerk from rack_vy's derivatives
     state_arrays = ("x",)
 
     def setup(self, params):
@@ -122,13 +126,18 @@ class Steering(TableSlave):
 
     def advance(self, t, h):
         m = self._steps.get(h)
-        if m is None:  # [Phi, Gamma_y, Gamma_v] of the exact first-order hold, cached
+        if m is None:  # [Phi, Gamma_y, Gamma_v, Gamma_a, Gamma_j], exact, cached
             m = self._steps[h] = tuple(tuple(r) for r in self.model.step_matrix(h).tolist())
         vals = self.values
         x0, x1, x2, x3 = self.x.tolist()
         y, v = vals["rack_y"], vals["rack_vy"]
+        # rack acceleration and jerk: the master's derivatives of rack_vy
+        # (0 without them: the tangent line from the step start)
+        a = self.input_derivative("rack_vy", 1)
+        j = self.input_derivative("rack_vy", 2)
         self.x = np.array([a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3 + gy * y + gv * v
-                           for a0, a1, a2, a3, gy, gv in m])
+                           + ga * a + gj * j
+                           for a0, a1, a2, a3, gy, gv, ga, gj in m])
 
     def output_dependencies(self):
         D = self._D

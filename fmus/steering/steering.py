@@ -98,6 +98,23 @@ motion the only error is the piecewise-linear (tangent) input itself: for a
 sinusoid of amplitude Y and angular frequency w the displacement error is at
 most Y (w h)^2 / 2 and the velocity error at most Y w (w h); see
 :func:`foh_error_bound`.
+
+Cubic rack motion (input derivatives)
+-------------------------------------
+A master that knows how the rack moves within the step (FMI 2.0
+``fmi2SetRealInputDerivatives``; the FMU declares ``canInterpolateInputs``)
+passes the first and second time derivatives of ``rack_vy`` at the step
+start, the rack acceleration ``a0`` and jerk ``j0``.  The rack then moves as
+``y(tau) = y0 + v0 tau + a0 tau^2 / 2 + j0 tau^3 / 6`` and the same
+construction with the polynomial states ``y, v, a, j`` (``a' = j``,
+``j' = 0``) gives the exact step ``x+ = Phi x + Gamma_y y0 + Gamma_v v0 +
+Gamma_a a0 + Gamma_j j0``.  The displacement follows from the velocity
+polynomial, so derivatives of ``rack_y`` itself are not used.  Without
+derivatives (``a0 = j0 = 0``) this is the tangent line above.  Why it
+matters: the lightly damped steer mode amplifies the tangent's error in the
+closed loop; with Gauss-Seidel and the quadratic through the suspension's
+rack velocities the steering-torque error at 1 ms drops from ~1.2 % to
+~0.14 % (``benchmarks/accuracy_table.py``).
 """
 
 from __future__ import annotations
@@ -342,7 +359,9 @@ def foh_error_bound(f_hz, h):
 
 
 class SteeringIntegrator:
-    """Exact first-order-hold integration of :func:`state_space`.
+    """Exact integration of :func:`state_space` for a rack moving as a cubic
+    over each step (the tangent line when the rack's acceleration and jerk
+    are zero).
 
     Parameters
     ----------
@@ -363,7 +382,10 @@ class SteeringIntegrator:
         self._cache = {}
 
     def step_matrix(self, h: float) -> np.ndarray:
-        """``[Phi, Gamma_y, Gamma_v]`` (4x6) for step ``h`` [s], cached.
+        """``[Phi, Gamma_y, Gamma_v, Gamma_a, Gamma_j]`` (4x8) for step ``h``
+        [s], cached: ``x+ = Phi x + Gamma_y y0 + Gamma_v v0 + Gamma_a a0 +
+        Gamma_j j0`` for the rack motion ``y = y0 + v0 tau + a0 tau^2 / 2 +
+        j0 tau^3 / 6``.
 
         The rates are scaled by ``1 / w0`` (``w0`` the column's natural
         frequency) before the matrix exponential: this balances ``A`` and
@@ -374,20 +396,36 @@ class SteeringIntegrator:
             n = self.ss.A.shape[0]
             w0 = math.sqrt(-self.ss.A[2, 0])
             S = np.array([1.0, 1.0, 1.0 / w0, 1.0 / w0])
-            E = np.zeros((n + 2, n + 2))
-            E[:n, :n] = self.ss.A * S[:, None] / S[None, :]
-            E[:n, n:] = self.ss.B * S[:, None]
-            E[n, n + 1] = 1.0           # y' = v, v' = 0
-            F = expm(E * h)[:n, :]
-            F[:, :n] *= S[None, :]
-            F /= S[:, None]
+            blocks = []
+            # Phi, Gamma_y, Gamma_v from the tangent-line exponential alone
+            # (y, v unscaled), Gamma_a, Gamma_j from the cubic one (y, v, a, j
+            # scaled by w0^-k alike): for long steps (w0 h >> 1) the cubic
+            # chain's (w0 h)^3 entries cost the other blocks their accuracy
+            # in the scaling and squaring (5e-7 at 60 s instead of 1e-12).
+            for R, cols in ((np.ones(2), slice(0, n + 2)),
+                            (w0 ** -np.arange(4.0), slice(n + 2, n + 4))):
+                m_poly = len(R)
+                E = np.zeros((n + m_poly, n + m_poly))
+                E[:n, :n] = self.ss.A * S[:, None] / S[None, :]
+                E[:n, n:n + 2] = self.ss.B * S[:, None] / R[None, :2]
+                for k in range(m_poly - 1):     # y' = v, v' = a, a' = j, j' = 0
+                    E[n + k, n + k + 1] = R[k] / R[k + 1]
+                F = expm(E * h)[:n, :]
+                F[:, :n] *= S[None, :]
+                F[:, n:] *= R[None, :]
+                F /= S[:, None]
+                blocks.append(F[:, cols])
+            F = np.hstack(blocks)
             m = self._cache[h] = np.ascontiguousarray(F)
         return m
 
-    def advance(self, y0: float, v0: float, h: float) -> np.ndarray:
-        """Integrate ``x`` over ``h`` [s] for ``y = y0 + v0 tau``; returns it."""
+    def advance(self, y0: float, v0: float, h: float, a0: float = 0.0,
+                j0: float = 0.0) -> np.ndarray:
+        """Integrate ``x`` over ``h`` [s] for ``y = y0 + v0 tau + a0 tau^2 / 2
+        + j0 tau^3 / 6`` (rack displacement [m], velocity [m/s],
+        acceleration [m/s^2], jerk [m/s^3] at the step start); returns it."""
         m = self.step_matrix(h)
-        self.x = m[:, :4] @ self.x + m[:, 4] * y0 + m[:, 5] * v0
+        self.x = m[:, :4] @ self.x + m[:, 4] * y0 + m[:, 5] * v0 + m[:, 6] * a0 + m[:, 7] * j0
         return self.x
 
     def outputs(self, y: float, v: float) -> np.ndarray:
