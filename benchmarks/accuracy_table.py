@@ -16,7 +16,10 @@ Not a test (it takes several minutes): run it as
   ``--stability-steps`` whose ``--stability-time`` run (default 2 s) stays
   bounded (``max |torque|`` below 10x the monolithic one);
 * evaluation point: the gauss-seidel + linear error at 1 ms for the
-  Suspension/Tire held inputs evaluated at 0, 0.5 and 1 of the step.
+  Suspension/Tire held inputs evaluated at 0, 0.5 and 1 of the step;
+* input derivatives: gauss-seidel + linear/quadratic at 1 ms with the
+  Steering's rack inputs held (``input_derivatives=False``: rack_y at the
+  step start, rack_vy at mid-step) instead of interpolated.
 
 The table goes to stdout, the figures to ``benchmarks/results/accuracy.json``
 (written atomically).  ``--fmu-dir DIR`` uses pre-built FMUs (default: the
@@ -57,11 +60,11 @@ def fmu_paths(fmu_dir):
     return ensure_fmus()
 
 
-def cosim(paths, case, T, h, alg, ext, evaluation_point=None):
+def cosim(paths, case, T, h, alg, ext, evaluation_point=None, input_derivatives=True):
     sysm = shimmy_system(paths, None, case, Experiment(0.0, T, h))
     t0 = time.perf_counter()
     res = Master(sysm, algorithm=alg, extrapolation=ext, outputs=OUTPUTS,
-                 evaluation_point=evaluation_point).run()
+                 evaluation_point=evaluation_point, input_derivatives=input_derivatives).run()
     return res, time.perf_counter() - t0
 
 
@@ -141,12 +144,11 @@ def main(argv=None):
         res, _ = cosim(paths, case, T, 1e-3, "gauss-seidel", "linear", ep)
         ok = bounded(res, refs[1e-3])
         evals[str(theta)] = rel_rms(res[OUTPUTS[0]], refs[1e-3][OUTPUTS[0]]) if ok else None
-    res, _ = cosim(paths, case, T, 1e-3, "gauss-seidel", "linear",
-                   {"steering.rack_vy": 0.0})
-    evals["steering rack_vy at step start"] = rel_rms(res[OUTPUTS[0]],
-                                                      refs[1e-3][OUTPUTS[0]]) \
-        if bounded(res, refs[1e-3]) else None
-
+    for ext in ("linear", "quadratic"):
+        res, _ = cosim(paths, case, T, 1e-3, "gauss-seidel", ext, input_derivatives=False)
+        evals[f"gauss-seidel {ext}, steering inputs held (no input derivatives)"] = \
+            rel_rms(res[OUTPUTS[0]], refs[1e-3][OUTPUTS[0]]) if bounded(res, refs[1e-3]) \
+            else None
     print()
     print("largest stable step [ms] (of %s, %g s runs):" % (args.stability_steps, Ts))
     for k, v in stable.items():
@@ -154,7 +156,7 @@ def main(argv=None):
     print("gauss-seidel + linear at 1 ms, torque error vs evaluation point of the "
           "Suspension/Tire inputs:")
     for k, v in evals.items():
-        print(f"  {k:<32} {_pct(v)}")
+        print(f"  {k:<66} {_pct(v)}")
     out = {"case": {"speed_kmh": 120, "road_class": "D", "unbalance_g": 40, "seed": 1,
                     "stop_time": T}, "table": table, "largest_stable_step_ms": stable,
            "stability_time": Ts, "evaluation_point_torque_error_1ms": evals}

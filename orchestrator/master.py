@@ -53,11 +53,29 @@ the classical "newest value" scheme; with ``theta < 1`` the value at
 ``theta`` per FMU (``evaluation_point``): 0.5 by default -- an FMU that
 integrates its inputs held constant over the step (zero-order hold, like the
 Suspension and the Tire) is second-order accurate when the held value is the
-mid-step value.  The shipped Steering FMU integrates its rack input as a
-first-order hold ``rack_y + rack_vy tau`` from the step start, so it takes
-``theta = 0`` (:data:`MODEL_EVALUATION_POINT`, keyed by modelName); a
-mid-step value would shift its rack motion by ``h/2`` (first order).  The
-measured table of the shimmy system (constant 120 km/h, ISO D, 40 g, 10 s,
+mid-step value.  Without input derivatives (below) the shipped Steering FMU
+integrates its rack input as a first-order hold ``rack_y + rack_vy tau``
+from the step start, so it takes ``theta = 0`` for ``rack_y`` and 0.5 for
+``rack_vy`` (:data:`MODEL_EVALUATION_POINT`, keyed by modelName).
+
+Input derivatives
+-----------------
+An FMU that declares ``canInterpolateInputs`` (the shipped Steering) gets
+its inputs at the step start, ``theta = 0``, and, with ``linear`` or
+``quadratic`` extrapolation, the derivatives of orders 1 .. degree of the
+same polynomial at the step start through ``fmi2SetRealInputDerivatives``
+(FMI 2.0, section 4.2.1): the FMU then follows the polynomial itself
+instead of a held value.  In Gauss-Seidel the polynomial interpolates the
+source's samples up to ``t_n + h``.  The Steering integrates the rack
+motion whose velocity is the quadratic through the Suspension's last three
+``rack_vy`` samples exactly; this is what brings the steering torque within
+1 % at 1 ms: the lightly damped steer mode amplifies the error of a tangent
+line in the closed loop (1.15 % with held inputs, 0.14 % with derivatives).
+``input_derivatives=False`` turns this off (for comparison).  The
+derivatives are sent before every ``doStep`` (our FMUs forget them when the
+step ends).  libcosim sends none: its Steering follows the tangent line.
+
+The measured table of the shimmy system (constant 120 km/h, ISO D, 40 g, 10 s,
 relative RMS error of ``steering.steering_torque`` / ``suspension.x_left``
 against :func:`orchestrator.monolithic.simulate` on the same grid;
 ``benchmarks/accuracy_table.py``) follows.
@@ -67,15 +85,17 @@ constant 120 km/h, ISO 8608 D, 40 g unbalance, seed 1, 10 s; relative RMS
 error against the monolithic LTI reference on the same grid, torque /
 x_left; "unstable": the run diverges)::
 
-    scheme                   2 ms              1 ms              0.5 ms             0.25 ms             order
-    jacobi none|lin|quad     unstable          unstable          unstable           unstable            -
-    gauss-seidel none        16.3 % / 2.91 %   5.97 % / 1.38 %   2.47 % / 0.672 %   1.12 % / 0.333 %    1.29
-    gauss-seidel linear      4.33 % / 0.548 %  1.28 % / 0.14 %   0.333 % / 0.035 %  0.084 % / 0.0088 %  1.90
-    gauss-seidel quadratic   3.88 % / 0.221 %  1.15 % / 0.064 %  0.301 % / 0.017 %  0.076 % / 0.0044 %  1.89
+    scheme                   2 ms              1 ms              0.5 ms              0.25 ms             order
+    jacobi none|lin|quad     unstable          unstable          unstable            unstable            -
+    gauss-seidel none        16.3 % / 2.91 %   5.97 % / 1.38 %   2.47 % / 0.672 %    1.12 % / 0.333 %    1.29
+    gauss-seidel linear      0.768 % / 0.516 % 0.192 % / 0.129 % 0.0498 % / 0.0323 % 0.0128 % / 0.0081 % 1.97
+    gauss-seidel quadratic   0.509 % / 0.142 % 0.136 % / 0.026 % 0.0378 % / 0.0060 % 0.0101 % / 0.0015 % 1.88
 
-(with the Suspension's rack coupling: F_rack_rate, F_rack_accel and the
-steering's rack-force Jacobian; before it the default gave 1.80 % / 0.076 %
-at 1 ms and diverged at 2 ms.)
+(with the Suspension's rack coupling and the Steering's input derivatives;
+with held Steering inputs, ``input_derivatives=False``, the default gives
+1.15 % at 1 ms, linear 1.28 %; before the rack coupling 1.80 % / 0.076 %
+and divergence at 2 ms.  "none" sends no derivatives, so its row is the
+same either way.)
 
 Largest stable step (2 s runs, candidates 0.25-5 ms): 2 ms for every
 Gauss-Seidel variant (with the rack coupling; 1 ms before it), 0.25 ms for
@@ -85,14 +105,12 @@ Suspension's rack to the Steering's pinion across the FMU boundary, a stiff
 direct-feedthrough loop.  Jacobi delays it by a step and is unstable;
 Gauss-Seidel removes the delay, and the Suspension integrates the shaft
 within the step from the Steering's rack-force Jacobian and held-rack rates.
-The column's own motion within a step is still extrapolated: that dominates
-the torque error at 1 ms.
 
 Evaluation point of every zero-order-hold input at once (Suspension, Tires,
 including the Suspension's F_rack, which the rack coupling needs at the step
-start; gauss-seidel linear, 1 ms, torque): 0 3.38 %, 0.5 4.31 %, 1 7.85 %;
+start; gauss-seidel linear, 1 ms, torque): 0 3.98 %, 0.5 3.70 %, 1 6.95 %;
 the defaults of :data:`MODEL_EVALUATION_POINT` (F_rack at 0, the rest at
-0.5) give 1.28 %; the Steering's rack_vy at the step start: 2.51 %.
+0.5) give 0.192 %.
 
 Default: ``gauss-seidel`` + ``quadratic`` (most accurate, stable up to 2 ms).
 
@@ -167,7 +185,8 @@ DEFAULT_EVALUATION_POINT = 0.5
 #: Steering FMU moves its rack as ``rack_y + rack_vy tau`` over the step:
 #: ``rack_y`` is taken at the step start and ``rack_vy`` at the midpoint
 #: (in Gauss-Seidel the mean of the rack velocities at both ends, so the
-#: rack reaches its true end position to second order).
+#: rack reaches its true end position to second order).  Used only when it
+#: gets no input derivatives (``input_derivatives=False``, or ``none``).
 MODEL_EVALUATION_POINT = {"Steering": {"rack_y": 0.0, "rack_vy": 0.5},
                           # the Suspension extrapolates its rack force itself
                           # from the step start (F_rack_rate, rack coupling)
@@ -312,6 +331,25 @@ def _lagrange(ts, tau, degree):
     return w
 
 
+def _taylor_weights(ts, tau, degree, scale):
+    """Weights of the samples ``ts`` (newest first) for the derivatives of
+    orders ``1 .. degree`` at ``tau`` of the polynomial through the newest
+    ``degree + 1`` samples (fewer while the history fills up: the orders it
+    cannot resolve get zero weights).  ``scale`` [s] (the step) only
+    conditions the solve.  Returns shape ``(degree, _HIST)``."""
+    w = np.zeros((degree, _HIST))
+    k = min(degree + 1, len(ts))
+    if k < 2:
+        return w
+    s = (np.asarray(ts[:k], float) - tau) / scale
+    # p(t) = sum_d c_d (t - tau)^d / d!  =>  c = M^-1 p(ts)
+    M = np.array([[si ** d / math.factorial(d) for d in range(k)] for si in s])
+    inv = np.linalg.inv(M)
+    for d in range(1, k):
+        w[d - 1, :k] = inv[d] / scale ** d
+    return w
+
+
 def gauss_seidel_order(names, edges):
     """Topological order of ``names`` on the direct edges ``(a, b)``
     (``a`` before ``b``), ties in the given order.  Returns ``(order,
@@ -394,7 +432,9 @@ class _Unit:
                  "n_out", "set_real", "get_real", "do_step", "c", "W", "idx3", "tmp", "tmp_flat",
                  "tmp_rows",
                  "groups",
-                 "src_cols", "post_set", "skip_pre", "col0", "instantiated")
+                 "src_cols", "post_set", "skip_pre", "col0", "instantiated",
+                 "interp", "Wd", "du", "du_ptr", "der_vr", "der_order", "n_der", "set_der",
+                 "tmp_d")
 
     def __init__(self, comp, md, path):
         self.name = comp.name
@@ -406,6 +446,8 @@ class _Unit:
         self.vars = {v.name: v for v in md.modelVariables}
         self.log = deque(maxlen=50)
         self.ratio = int(comp.step_ratio)
+        self.interp = False
+        self.n_der = 0
 
 
 # ------------------------------------------------------------------ master
@@ -436,12 +478,18 @@ class Master:
     order : list of str, optional
         Gauss-Seidel order override (default: from the feedthrough graph;
         for experiments -- steering before suspension diverges at 1 ms).
+    input_derivatives : bool, optional
+        True (default): an FMU that declares ``canInterpolateInputs`` gets
+        its inputs at the step start and, with ``linear`` or ``quadratic``
+        extrapolation, their time derivatives there from the same
+        polynomial (``fmi2SetRealInputDerivatives``); its inputs have no
+        evaluation point.  False: it is treated like any other FMU.
     """
 
     def __init__(self, system, step=None, start_time=None, stop_time=None,
                  algorithm=DEFAULT_ALGORITHM, extrapolation=DEFAULT_EXTRAPOLATION,
                  evaluation_point=None, outputs=None, output_interval=None, unzip_dir=None,
-                 order=None):
+                 order=None, input_derivatives=True):
         import fmpy
 
         order_arg = order
@@ -597,13 +645,35 @@ class Master:
             u.src_cols = np.array([colof[s] for s in u.in_src], dtype=np.intp)
             # evaluation point of each input: "instance.variable", then the
             # instance, then the model table, then the default
+            u.interp = bool(input_derivatives and self.degree >= 1 and u.n_in
+                            and getattr(u.md.coSimulation, "canInterpolateInputs", False))
             u.theta = []
             for name in u.in_names:
+                if u.interp:
+                    if isinstance(evaluation_point, dict) and any(
+                            k in evaluation_point for k in (f"{u.name}.{name}", u.name)):
+                        raise MasterError(
+                            f"evaluation point of {u.name}.{name}: {u.md.modelName} "
+                            "interpolates its inputs (canInterpolateInputs); they are set at "
+                            "the step start with their derivatives (input_derivatives=False "
+                            "to hold them instead)")
+                    u.theta.append(0.0)
+                    continue
                 theta = _evaluation_point(evaluation_point, u, name)
                 if not (isinstance(theta, (int, float)) and 0.0 <= theta <= 1.0):
                     raise MasterError(f"evaluation point of {u.name}.{name} = {theta!r}: "
                                       "allowed 0..1")
                 u.theta.append(float(theta))
+            if u.interp:
+                # derivatives of orders 1..degree of every input, one call
+                u.n_der = self.degree * u.n_in
+                u.Wd = np.zeros((self.degree, _HIST, u.n_in))
+                u.tmp_d = np.zeros((_HIST, u.n_in))
+                u.du = np.zeros(u.n_der)
+                u.du_ptr = u.du.ctypes.data_as(dptr)
+                u.der_vr = (ctypes.c_uint * u.n_der)(*(list(u.in_vr[:u.n_in]) * self.degree))
+                u.der_order = (ctypes.c_int * u.n_der)(
+                    *[d + 1 for d in range(self.degree) for _ in range(u.n_in)])
             # inputs grouped by (source unit, evaluation point)
             groups = {}
             for i, (s, _) in enumerate(u.in_src):
@@ -684,8 +754,9 @@ class Master:
                 "start_time": self.t0, "stop_time": self.t_end,
                 "output_interval": self.output_interval,
                 "order": [u.name for u in self.order],
-                "evaluation_point": {f"{u.name}.{n}": th for u in self.units
+                "evaluation_point": {f"{u.name}.{n}": th for u in self.units if not u.interp
                                      for n, th in zip(u.in_names, u.theta)},
+                "input_derivatives": {u.name: self.degree for u in self.units if u.interp},
                 "step_ratio": {u.name: u.ratio for u in self.units},
                 "direct_feedthrough": [u.name for u in self.units if u.dft],
                 "algebraic_loops": list(self.loops),
@@ -778,6 +849,7 @@ class Master:
         u.set_real = _raw(u.fmu, "fmi2SetReal")
         u.get_real = _raw(u.fmu, "fmi2GetReal")
         u.do_step = _raw(u.fmu, "fmi2DoStep")
+        u.set_der = _raw(u.fmu, "fmi2SetRealInputDerivatives") if u.interp else None
         u.c = u.fmu.component
 
     def _call(self, u, function, func, *args, t=None):
@@ -856,11 +928,29 @@ class Master:
                         if bad else "non-finite output")
 
     def _coefficients(self, u, t, hj):
-        """Fill the sample weights ``u.W`` for the step ``[t, t + hj]``."""
+        """Fill the sample weights ``u.W`` (and ``u.Wd`` of the derivatives)
+        for the step ``[t, t + hj]``."""
         for s, theta, rows, _cols in u.groups:
             w = _lagrange(s.T[:s.count], t + theta * hj, self.degree)
             for k in range(_HIST):
                 u.W[k, rows] = w[k]
+            if u.interp:
+                wd = _taylor_weights(s.T[:s.count], t, self.degree, hj)
+                for d in range(self.degree):
+                    for k in range(_HIST):
+                        u.Wd[d, k, rows] = wd[d, k]
+
+    @staticmethod
+    def _derivatives(u, g):
+        """``u.du[d n + i] = sum_k Wd[d, k, i] * G[k, col_i]`` without
+        allocation."""
+        g.take(u.idx3, out=u.tmp_flat)
+        n = u.n_in
+        for d in range(u.Wd.shape[0]):
+            np.multiply(u.tmp, u.Wd[d], out=u.tmp_d)
+            out = u.du[d * n:(d + 1) * n]
+            np.add(u.tmp_d[0], u.tmp_d[1], out=out)
+            np.add(out, u.tmp_d[2], out=out)
 
     @staticmethod
     def _inputs(u, g):
@@ -897,6 +987,8 @@ class Master:
                             if warm:
                                 self._coefficients(u, t, u.ratio * h)
                             inputs(u, g)
+                            if u.interp:
+                                self._derivatives(u, g)
                 for u in order:
                     r = u.ratio
                     if n % r:
@@ -911,6 +1003,14 @@ class Master:
                         st = u.set_real(c, u.in_vr, u.n_in, u.u_ptr)
                         if st > 1:
                             raise _Fail(u, "fmi2SetReal", _STATUS[st], t)
+                    if u.interp:
+                        if not jacobi:
+                            if warm and u.skip_pre:
+                                self._coefficients(u, t, hj)
+                            self._derivatives(u, g)
+                        st = u.set_der(c, u.der_vr, u.n_der, u.der_order, u.du_ptr)
+                        if st > 1:
+                            raise _Fail(u, "fmi2SetRealInputDerivatives", _STATUS[st], t)
                     st = u.do_step(c, t, hj, 1)
                     if st > 1:
                         raise _Fail(u, "fmi2DoStep", _STATUS[st] if st < 6 else str(st), t)
@@ -971,13 +1071,14 @@ class _Progress:
 
 def simulate(system, step=None, stop_time=None, start_time=None, algorithm=DEFAULT_ALGORITHM,
              extrapolation=DEFAULT_EXTRAPOLATION, evaluation_point=None, outputs=None,
-             output_interval=None, progress=False, out_dir=None, extra=None):
+             output_interval=None, progress=False, out_dir=None, extra=None,
+             input_derivatives=True):
     """Run ``system`` with a :class:`Master`; write the CSV and summary into
     ``out_dir`` if given.  Returns the :class:`Result`."""
     m = Master(system, step=step, start_time=start_time, stop_time=stop_time,
                algorithm=algorithm, extrapolation=extrapolation,
                evaluation_point=evaluation_point, outputs=outputs,
-               output_interval=output_interval)
+               output_interval=output_interval, input_derivatives=input_derivatives)
     res = m.run(progress=progress)
     if out_dir is not None:
         res.write(out_dir, extra=extra)

@@ -36,15 +36,13 @@ def reference_10s():
 
 
 def test_default_scheme_matches_monolithic(fmu_paths, reference_10s):
-    """The issue's case: 120 km/h, ISO D, 40 g, 10 s, default scheme.
+    """The issue's case: 120 km/h, ISO D, 40 g, 10 s, default scheme; the
+    issue asks <= 1 % relative RMS error at 1 ms for both signals.
 
-    Measured: suspension.x_left 0.064 % at 1 ms; steering.steering_torque
-    1.15 % at 1 ms (1.80 % before the rack coupling) and 0.30 % at 0.5 ms.
-    The torque is limited by the intermediate shaft (3.2e7 N/m at the rack)
-    between the Suspension's rack and the Steering's pinion: the Suspension
-    integrates it within the step from the steering's rack-force Jacobian
-    and held-rack rates, but the column's own motion is still extrapolated
-    (see the master's module docstring); the 1 % target needs 0.5 ms."""
+    Measured: suspension.x_left 0.027 %, steering.steering_torque 0.14 % at
+    1 ms (1.15 % before the Steering took input derivatives, 1.80 % before
+    the rack coupling), 0.038 % at 0.5 ms.  The second bound of each pair
+    is a regression bound at about 3x the measured figure."""
     t, ref = reference_10s[1e-3]
     res = _run(fmu_paths, 10.0, 1e-3)
     assert res.complete
@@ -52,14 +50,34 @@ def test_default_scheme_matches_monolithic(fmu_paths, reference_10s):
     e_x = rel_rms(res[XL], ref[XL])
     e_t = rel_rms(res[TORQUE], ref[TORQUE])
     print(f"default scheme at 1 ms: x_left {100 * e_x:.3f} %, torque {100 * e_t:.3f} %")
-    assert e_x <= 0.01
-    assert e_t <= 0.015  # regression bound of the measured 1.15 %
+    assert e_x <= 0.01 and e_t <= 0.01
+    assert e_x <= 1e-3 and e_t <= 5e-3
     t, ref = reference_10s[5e-4]
     res = _run(fmu_paths, 10.0, 5e-4)
     e_t = rel_rms(res[TORQUE], ref[TORQUE])
     print(f"default scheme at 0.5 ms: torque {100 * e_t:.3f} %")
     assert rel_rms(res[XL], ref[XL]) <= 0.01
-    assert e_t <= 0.01
+    assert e_t <= 1.5e-3
+
+
+def test_input_derivatives_are_what_makes_the_torque_accurate(fmu_paths):
+    """The same run (2 s, 1 ms) with the Steering's rack inputs held as
+    before (input_derivatives=False: rack_y at the step start, rack_vy at
+    mid-step, a tangent line) is several times less accurate: measured
+    1.14 % vs 0.14 % on 4 s (prototype and co-simulation agree)."""
+    _, ref = monolithic.simulate(None, CASE, stop_time=2.0, step=1e-3, outputs=[TORQUE])
+    with_d = _run(fmu_paths, 2.0, 1e-3)
+    without = _run(fmu_paths, 2.0, 1e-3, input_derivatives=False)
+    assert with_d.info["input_derivatives"] == {"steering": 2}
+    assert without.info["input_derivatives"] == {}
+    assert without.info["evaluation_point"]["steering.rack_vy"] == 0.5
+    e_with, e_without = (rel_rms(r[TORQUE], ref[TORQUE]) for r in (with_d, without))
+    print(f"torque error with derivatives {100 * e_with:.3f} %, without {100 * e_without:.3f} %")
+    assert e_without > 4 * e_with
+    system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, 0.01, 1e-3))
+    with pytest.raises(MasterError, match="interpolates its inputs"):
+        Master(system, evaluation_point={"steering.rack_vy": 0.0})
+    Master(system, evaluation_point={"steering.rack_vy": 0.0}, input_derivatives=False).close()
 
 
 def test_default_scheme_converges_second_order(fmu_paths):

@@ -71,6 +71,26 @@ def test_monolithic_has_same_columns(short_runs):
     assert abs(ta - tb) / tb < 0.05
 
 
+def test_no_input_derivatives_flag(short_runs, fmu_dir, cli_env, tmp_path):
+    """--no-input-derivatives holds the Steering's inputs instead: the summary
+    says which FMUs got derivatives, and the held run is measurably further
+    from the monolithic one (tangent-line rack; at 0.5 s the figures differ
+    but stay within the same few percent as the default run)."""
+    _, p, q = short_runs
+    held = shimmy(cli_env, "--fmu-dir", str(fmu_dir), "--stop-time", "0.5", "--json",
+                  "--no-plots", "--no-input-derivatives", "--out", str(tmp_path))
+    assert held.returncode == 0, held.stderr
+    s, sh = json.loads(p.stdout), json.loads(held.stdout)
+    assert s["input_derivatives"] == {"steering": 2}
+    assert sh["input_derivatives"] == {}
+    assert "steering.rack_vy" in sh["evaluation_point"]
+    assert "steering.rack_vy" not in s["evaluation_point"]
+    tm = json.loads(q.stdout)["metrics"]["steering_torque_rms_Nm"]
+    ta = s["metrics"]["steering_torque_rms_Nm"]
+    tb = sh["metrics"]["steering_torque_rms_Nm"]
+    assert ta != tb and abs(tb - tm) / tm < 0.05
+
+
 def test_human_summary(fmu_dir, cli_env, tmp_path):
     p = shimmy(cli_env, "--fmu-dir", str(fmu_dir), "--stop-time", "0.2", "--no-plots",
                "--out", str(tmp_path), "--progress")

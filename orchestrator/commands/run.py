@@ -99,6 +99,10 @@ def register(subparsers):
     p.add_argument("--extrapolation", choices=EXTRAPOLATIONS, default=DEFAULT_EXTRAPOLATION,
                    help="polynomial extrapolation of the coupling inputs (default "
                         f"{DEFAULT_EXTRAPOLATION})")
+    p.add_argument("--no-input-derivatives", dest="input_derivatives", action="store_false",
+                   help="hold the inputs of FMUs that declare canInterpolateInputs (the "
+                        "Steering) like any other instead of sending their derivatives "
+                        "(fmi2SetRealInputDerivatives); what libcosim does, less accurate")
     p.add_argument("--system", metavar="FILE.ssp", default=None,
                    help="run this SSP/SSD system instead of the shipped one (its own "
                         "parameters and default experiment; the case options do not "
@@ -296,7 +300,7 @@ def run(args):
             title = "monolithic: " + title
         else:
             m = Master(system, algorithm=args.algorithm, extrapolation=args.extrapolation,
-                       outputs=outputs)
+                       outputs=outputs, input_derivatives=args.input_derivatives)
             res = m.run(progress=args.progress)
     finally:
         if tmp:
@@ -352,8 +356,11 @@ def _print_summary(s, res, title):
     if alg == "monolithic":
         print("scheme: monolithic LTI reference (python-control forced_response)")
     else:
+        ders = s.get("input_derivatives") or {}
         print(f"scheme: {alg}, extrapolation {s.get('extrapolation')}, step "
-              f"{1e3 * s['step']:g} ms, order {' -> '.join(s.get('order', []))}")
+              f"{1e3 * s['step']:g} ms, order {' -> '.join(s.get('order', []))}"
+              + (", input derivatives to " + ", ".join(
+                  f"{k} (order {v})" for k, v in ders.items()) if ders else ""))
     rtf = s.get("real_time_factor")
     print(f"simulated {s['end_time'] if s['end_time'] is not None else 0:g} s in "
           f"{s['wall_time_s']:.2f} s wall" + (f" (real-time factor {rtf:.3g})" if rtf else ""))
