@@ -917,9 +917,10 @@ class Master:
         self.G[0].take(self.rec_cols, out=row)
         self.rec_t[self.rows] = t
         self.rows += 1
-        # row . row is non-finite whenever the sum is (NaN, inf or overflow)
-        # and costs a third of it: the sum decides only then.
-        if not math.isfinite(row.dot(row)) and not math.isfinite(float(np.add.reduce(row))):
+        # The sum is non-finite iff an entry is (NaN, inf), short of finite
+        # entries near 1e308; row . row would be cheaper but overflows (and
+        # warns) already from 1e154, which a diverging run passes on its way.
+        if not math.isfinite(float(np.add.reduce(row))):
             bad = [c for c, x in zip(self.columns, row.tolist()) if not math.isfinite(x)]
             name = bad[0] if bad else "?"
             inst = name.split(".", 1)[0]
