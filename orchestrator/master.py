@@ -53,10 +53,12 @@ the classical "newest value" scheme; with ``theta < 1`` the value at
 ``theta`` per FMU (``evaluation_point``): 0.5 by default -- an FMU that
 integrates its inputs held constant over the step (zero-order hold, like the
 Suspension and the Tire) is second-order accurate when the held value is the
-mid-step value.  Without input derivatives (below) the shipped Steering FMU
+mid-step value.  An FMU that integrates an input otherwise says so in its
+modelDescription (a ``shimmy-cosim`` tool annotation ``HeldInput`` on the
+variable, :func:`held_input_points`): without input derivatives (below) the shipped Steering FMU
 integrates its rack input as a first-order hold ``rack_y + rack_vy tau``
-from the step start, so it takes ``theta = 0`` for ``rack_y`` and 0.5 for
-``rack_vy`` (:data:`MODEL_EVALUATION_POINT`, keyed by modelName).
+from the step start, so it asks ``theta = 0`` for ``rack_y`` and 0.5 for
+``rack_vy``; the Suspension asks 0 for ``F_rack`` and its rates.
 
 Input derivatives
 -----------------
@@ -109,8 +111,7 @@ within the step from the Steering's rack-force Jacobian and held-rack rates.
 Evaluation point of every zero-order-hold input at once (Suspension, Tires,
 including the Suspension's F_rack, which the rack coupling needs at the step
 start; gauss-seidel linear, 1 ms, torque): 0 3.98 %, 0.5 3.70 %, 1 6.95 %;
-the defaults of :data:`MODEL_EVALUATION_POINT` (F_rack at 0, the rest at
-0.5) give 0.192 %.
+the FMUs' annotated points (F_rack at 0, the rest at 0.5) give 0.192 %.
 
 Default: ``gauss-seidel`` + ``quadratic`` (most accurate, stable up to 2 ms).
 
@@ -162,11 +163,12 @@ from pathlib import Path
 
 import numpy as np
 
+from fmus.framework.variables import ANNOTATION_TOOL
 from .files import atomic_write_text  # noqa: F401 - re-exported for callers
 
 __all__ = ["Master", "MasterError", "Result", "Failure", "simulate", "ALGORITHMS",
            "EXTRAPOLATIONS", "DEFAULT_ALGORITHM", "DEFAULT_EXTRAPOLATION",
-           "MODEL_EVALUATION_POINT", "DEFAULT_EVALUATION_POINT", "write_csv",
+           "held_input_points", "DEFAULT_EVALUATION_POINT", "write_csv",
            "atomic_write_text", "gauss_seidel_order"]
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -180,18 +182,20 @@ DEFAULT_EXTRAPOLATION = "quadratic"
 
 #: Evaluation point (fraction of the step) of the held inputs of an FMU.
 DEFAULT_EVALUATION_POINT = 0.5
-#: modelName -> evaluation point (a number, or input name -> number), for
-#: FMUs that do not hold their inputs constant over a step.  The shipped
-#: Steering FMU moves its rack as ``rack_y + rack_vy tau`` over the step:
-#: ``rack_y`` is taken at the step start and ``rack_vy`` at the midpoint
-#: (in Gauss-Seidel the mean of the rack velocities at both ends, so the
-#: rack reaches its true end position to second order).  Used only when it
-#: gets no input derivatives (``input_derivatives=False``, or ``none``).
-MODEL_EVALUATION_POINT = {"Steering": {"rack_y": 0.0, "rack_vy": 0.5},
-                          # the Suspension extrapolates its rack force itself
-                          # from the step start (F_rack_rate, rack coupling)
-                          "Suspension": {"F_rack": 0.0, "F_rack_rate": 0.0,
-                                         "F_rack_accel": 0.0}}
+# An FMU states where a held input should be sampled with a tool annotation
+# (ANNOTATION_TOOL, "shimmy-cosim"; fmus.framework.variables.Var.evaluation_point),
+# read by held_input_points():
+#
+#     <ScalarVariable name="F_rack" causality="input" ...>
+#       <Real .../>
+#       <Annotations><Tool name="shimmy-cosim">
+#         <HeldInput evaluationPoint="0.0"/>
+#       </Tool></Annotations>
+#     </ScalarVariable>
+#
+# The shipped Steering asks 0 for rack_y and 0.5 for rack_vy (used only
+# without input derivatives), the Suspension 0 for F_rack and its rates (its
+# rack coupling extrapolates them from the step start).
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _HIST = 3  # samples kept per output (quadratic extrapolation needs 3)
@@ -372,11 +376,44 @@ def gauss_seidel_order(names, edges):
     return order + loops, loops
 
 
+def held_input_points(folder, md):
+    """Input name -> evaluation point from the ``shimmy-cosim``
+    (``ANNOTATION_TOOL``) ``HeldInput`` annotations in
+    ``folder/modelDescription.xml`` (``md``: its fmpy model description).
+    Raises :class:`MasterError` naming the FMU, variable and
+    value for one that is not a number in [0, 1] or not on a Real input."""
+    from xml.etree import ElementTree as ET
+
+    path = os.path.join(folder, "modelDescription.xml")
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise MasterError(f"{md.modelName}: cannot read {path}: {exc}") from None
+    vars_ = {v.name: v for v in md.modelVariables}
+    points = {}
+    for sv in root.iter("ScalarVariable"):
+        for tool in sv.findall("Annotations/Tool"):
+            held = tool.find("HeldInput") if tool.get("name") == ANNOTATION_TOOL else None
+            if held is None:
+                continue
+            name, text = sv.get("name"), held.get("evaluationPoint")
+            try:
+                theta = float(text)
+            except (TypeError, ValueError):
+                theta = math.nan
+            v = vars_.get(name)
+            if not 0.0 <= theta <= 1.0 or v is None or v.causality != "input" \
+                    or v.type != "Real":
+                raise MasterError(f"{md.modelName}: annotation HeldInput evaluationPoint="
+                                  f"{text!r} on {name!r}: allowed a number in 0..1 on a "
+                                  "Real input")
+            points[name] = theta
+    return points
+
+
 def _evaluation_point(spec, u, name):
     """Evaluation point of input ``name`` of unit ``u`` (see Master)."""
-    model = MODEL_EVALUATION_POINT.get(u.md.modelName, DEFAULT_EVALUATION_POINT)
-    if isinstance(model, dict):
-        model = model.get(name, DEFAULT_EVALUATION_POINT)
+    model = u.held_points.get(name, DEFAULT_EVALUATION_POINT)
     if spec is None:
         return model
     if isinstance(spec, dict):
@@ -431,7 +468,7 @@ class _Unit:
                  "g2", "T", "count", "u", "u_ptr", "g0_ptr", "in_vr", "out_vr", "n_in",
                  "n_out", "set_real", "get_real", "do_step", "c", "W", "idx3", "tmp", "tmp_flat",
                  "tmp_rows",
-                 "groups",
+                 "groups", "held_points",
                  "src_cols", "post_set", "skip_pre", "col0", "instantiated",
                  "interp", "Wd", "du", "du_ptr", "der_vr", "der_order", "n_der", "set_der",
                  "tmp_d")
@@ -465,8 +502,9 @@ class Master:
     extrapolation : ``"none"``, ``"linear"`` or ``"quadratic"``
     evaluation_point : float or dict, optional
         ``theta`` (fraction of the step) where the held inputs of an FMU are
-        evaluated: one value for all, or instance name -> value (others:
-        :data:`MODEL_EVALUATION_POINT` by modelName, else 0.5).
+        evaluated: one value for all, or ``instance.variable`` or instance
+        name -> value (others: the FMU's ``HeldInput`` annotation, see
+        :func:`held_input_points`, else 0.5).
     outputs : list of str, optional
         ``instance.variable`` to record (default: every Real output).
     output_interval : float, optional
@@ -543,12 +581,13 @@ class Master:
                 else:
                     folder = fmpy.extract(src, os.path.join(self._unzip_root,
                                                             f"fmu{len(extracted)}"))
-                extracted[src] = (md, folder)
-            md, folder = extracted[src]
+                extracted[src] = (md, folder, held_input_points(folder, md))
+            md, folder, points = extracted[src]
             if not (isinstance(comp.step_ratio, (int, np.integer)) and comp.step_ratio >= 1):
                 raise MasterError(f"component {comp.name!r}: step_ratio = "
                                   f"{comp.step_ratio!r}: allowed integer >= 1")
             unit = _Unit(comp, md, folder)
+            unit.held_points = points
             for pname in comp.parameters:
                 v = unit.vars.get(pname)
                 if v is None or v.causality not in ("parameter", "input",

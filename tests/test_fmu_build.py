@@ -73,3 +73,26 @@ def test_readme_variable_table_is_generated(model):
     assert docs.BEGIN in text, f"{path}: no generated variable table"
     assert docs.render(text, cls.VARIABLES) == text, \
         f"{path} is stale: run python -m fmus.framework.docs {model}"
+
+
+def test_evaluation_point_is_declared_once_and_checked():
+    """Var.evaluation_point reaches the modelDescription as a tool
+    annotation (fmpy's schema validation accepts it: the FMU tests run
+    validate_fmu) and the README table; it is refused on anything but a
+    Real input, or outside [0, 1]."""
+    from fmus.framework.build import model_description_xml
+    from fmus.framework.variables import Var, markdown_table
+
+    v = Var("F", "input", "N", "Force", evaluation_point=0.0)
+    old = b'<fmiModelDescription fmiVersion="2.0" modelName="M"><CoSimulation ' \
+          b'modelIdentifier="M"/></fmiModelDescription>'
+    xml = model_description_xml(old, [v, Var("y", "output", "m", "Out")], {"y": ["F"]}).decode()
+    assert '<Tool name="shimmy-cosim">' in xml and 'evaluationPoint="0.0"' in xml
+    assert "samples it at 0 of the step" in markdown_table([v])
+    for bad in (dict(causality="output"), dict(evaluation_point=1.5),
+                dict(evaluation_point=-0.1)):
+        kw = dict(name="F", causality="input", unit="N", description="Force",
+                  evaluation_point=0.5)
+        kw.update(bad)
+        with pytest.raises(ValueError, match="evaluation_point"):
+            Var(**kw)

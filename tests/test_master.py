@@ -248,3 +248,62 @@ def test_generic_system_and_parameter_types(fmu_paths):
         Master(System("x", [Component("r", str(fmu_paths["Road"]), {"nope": 1})], []))
     with pytest.raises(MasterError, match="unknown component"):
         Master(System("x", [comp], [Connection("r", "z_left", "q", "u")]))
+
+
+def _rewrite_model_description(src, dst, edit):
+    """Copy FMU ``src`` to ``dst`` with ``edit(xml_text)`` applied to its
+    modelDescription.xml."""
+    import zipfile
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = edit(data.decode()).encode()
+            zout.writestr(item, data)
+    return dst
+
+
+def test_held_input_evaluation_points_come_from_the_fmu_annotations(fmu_paths, tmp_path):
+    """The FMUs state where their held inputs are to be sampled
+    (``HeldInput`` tool annotations); the master reads them instead of
+    knowing models by name.  Removing the annotation gives the default 0.5,
+    a garbled one a MasterError naming variable and value."""
+    import re
+
+    def evaluation_points(paths, **kw):
+        system = shimmy_system(paths, None, CASE, Experiment(0.0, 0.01, 1e-3))
+        m = Master(system, outputs=[TORQUE], input_derivatives=False, **kw)
+        try:
+            return m.info["evaluation_point"]
+        finally:
+            m.close()
+
+    ep = evaluation_points(fmu_paths)
+    assert {k: v for k, v in ep.items() if v != 0.5} == {
+        "suspension.F_rack": 0.0, "suspension.F_rack_rate": 0.0,
+        "suspension.F_rack_accel": 0.0, "steering.rack_y": 0.0}
+    assert ep["steering.rack_vy"] == 0.5 and ep["tire_left.z_road"] == 0.5
+    # instance.variable overrides the annotation
+    assert evaluation_points(fmu_paths, evaluation_point={"suspension.F_rack": 0.25})[
+        "suspension.F_rack"] == 0.25
+
+    def strip(xml):
+        out, n = re.subn(r"\s*<Annotations>.*?</Annotations>", "", xml, flags=re.S)
+        assert n >= 3  # F_rack, F_rack_rate, F_rack_accel
+        return out
+
+    paths = dict(fmu_paths)
+    paths["Suspension"] = _rewrite_model_description(fmu_paths["Suspension"],
+                                                     tmp_path / "Suspension.fmu", strip)
+    ep = evaluation_points(paths)
+    assert ep["suspension.F_rack"] == 0.5 and ep["steering.rack_y"] == 0.0
+
+    def garble(xml):
+        out, n = re.subn(r'evaluationPoint="0\.0"', 'evaluationPoint="1.5"', xml, count=1)
+        assert n == 1
+        return out
+
+    paths["Suspension"] = _rewrite_model_description(fmu_paths["Suspension"],
+                                                     tmp_path / "Garbled.fmu", garble)
+    with pytest.raises(MasterError, match=r"evaluationPoint='1\.5' on 'F_rack'.*0\.\.1"):
+        evaluation_points(paths)

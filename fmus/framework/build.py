@@ -33,7 +33,7 @@ from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
-from .variables import UNITS
+from .variables import ANNOTATION_TOOL, UNITS
 
 __all__ = ["FmuSpec", "SPECS", "build_fmu", "build_all", "BuildError", "model_description_xml"]
 
@@ -156,6 +156,9 @@ def model_description_xml(old_xml: bytes, variables, dependencies,
             if math.isfinite(v.max):
                 t["max"] = repr(float(v.max)) if v.kind == "Real" else str(int(v.max))
         ET.SubElement(sv, v.kind, t)
+        if v.evaluation_point is not None:
+            tool = ET.SubElement(ET.SubElement(sv, "Annotations"), "Tool", name=ANNOTATION_TOOL)
+            ET.SubElement(tool, "HeldInput", evaluationPoint=repr(float(v.evaluation_point)))
     ms = ET.SubElement(root, "ModelStructure")
     outs = [v for v in variables if v.causality == "output"]
     if outs:

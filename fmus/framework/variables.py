@@ -13,7 +13,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["Var", "UNITS", "FmuInputError", "markdown_table", "check_table"]
+__all__ = ["Var", "UNITS", "FmuInputError", "markdown_table", "check_table",
+           "ANNOTATION_TOOL"]
+
+#: Tool name of our annotations in the modelDescription (FMI 2.0
+#: ``fmi2Annotation``; other tools ignore them).
+ANNOTATION_TOOL = "shimmy-cosim"
 
 CAUSALITIES = ("parameter", "input", "output", "local")
 KINDS = ("Real", "Integer", "Boolean", "String")
@@ -81,6 +86,15 @@ class Var:
         The minimum itself is not allowed (e.g. a mass > 0).
     choices : tuple of str, optional
         Allowed values of a String variable.
+    evaluation_point : float, optional
+        Inputs only: where in a communication step, as a fraction of it
+        (0 = start, 1 = end), a master that holds the input constant over
+        the step should sample it, because of how the FMU integrates it
+        (e.g. 0 for a value the FMU extrapolates itself from the step
+        start).  None: the master's default (:data:`ANNOTATION_TOOL`
+        annotation absent).  Written into the modelDescription as the tool
+        annotation ``<Tool name="shimmy-cosim"><HeldInput
+        evaluationPoint="..."/></Tool>`` of the variable.
     """
 
     name: str
@@ -94,6 +108,7 @@ class Var:
     variability: str | None = None
     exclusive_min: bool = False
     choices: tuple | None = None
+    evaluation_point: float | None = None
 
     def __post_init__(self):
         if self.causality not in CAUSALITIES:
@@ -104,6 +119,11 @@ class Var:
             raise ValueError(f"{self.name}: unit {self.unit!r} is not in UNITS")
         if self.kind in ("Real", "Integer"):
             self.check(self.start)
+        if self.evaluation_point is not None and not (
+                self.causality == "input" and self.kind == "Real"
+                and 0.0 <= self.evaluation_point <= 1.0):
+            raise ValueError(f"{self.name}: evaluation_point {self.evaluation_point!r} needs a "
+                             "Real input and a value in [0, 1]")
 
     @property
     def fmi_variability(self):
@@ -163,6 +183,9 @@ def markdown_table(variables):
         unit = v.unit if v.kind == "Real" else v.kind
         start = repr(v.start) if v.kind == "String" else f"{v.start:g}" if v.kind != "Boolean" \
             else str(bool(v.start)).lower()
+        desc = v.description
+        if v.evaluation_point is not None:
+            desc += f"; a master holding it over a step samples it at {v.evaluation_point:g} of the step"
         rows.append(f"| `{v.name}` | {v.causality} | {unit} | {start} | {v.range_text()} "
-                    f"| {v.description} |")
+                    f"| {desc} |")
     return "\n".join(rows) + "\n"

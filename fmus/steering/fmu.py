@@ -41,8 +41,15 @@ PARAMETER_FIELDS = {
 
 _P = dict(causality="parameter")
 
+#: Where a master that holds the rack inputs (sends no input derivatives)
+#: should sample them: the rack then moves as ``rack_y + rack_vy tau`` from
+#: the step start and, with the mid-step velocity, reaches its end position
+#: to second order.
+EVALUATION_POINTS = {"rack_y": 0.0, "rack_vy": 0.5}
+
 VARIABLES = (
-    tuple(Var(n, "input", u, d[0].upper() + d[1:]) for n, u, d in INPUTS)
+    tuple(Var(n, "input", u, d[0].upper() + d[1:], evaluation_point=EVALUATION_POINTS.get(n))
+          for n, u, d in INPUTS)
     + tuple(Var(n, "output", u, d[0].upper() + d[1:]) for n, u, d in OUTPUTS)
     + tuple(Var(n, "output", u, d[0].upper() + d[1:]) for n, u, d in COUPLING_OUTPUTS)
     + (

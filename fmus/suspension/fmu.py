@@ -66,15 +66,23 @@ def _parameter_vars():
     return tuple(out)
 
 
+#: Inputs a master should sample at the step start, not mid-step: the rack
+#: coupling extrapolates the rack force over the step itself from its value
+#: and rates there (a mid-step F_rack shifts it by h/2: 3.7 % torque error
+#: instead of 0.19 % at 1 ms, ``benchmarks/accuracy_table.py``).
+EVALUATION_POINTS = {"F_rack": 0.0, "F_rack_rate": 0.0, "F_rack_accel": 0.0}
+
 #: Rack coupling (see the module docstring): the rack force's rate with the
 #: rack held and the connected steering's rack-force Jacobian.
 COUPLING = (
     Var("F_rack_rate", "input", "N/s",
         "Rate of the rack force with the rack held (the steering's F_rack_rate); the rack "
-        "force within a step is F_rack + F_rack_rate tau + k (y - y0) + c (v - v0)"),
+        "force within a step is F_rack + F_rack_rate tau + k (y - y0) + c (v - v0)",
+        evaluation_point=EVALUATION_POINTS["F_rack_rate"]),
     Var("F_rack_accel", "input", "N/s2",
         "Second rate of the rack force with the rack held (the steering's F_rack_accel): "
-        "adds F_rack_accel tau^2 / 2 within a step"),
+        "adds F_rack_accel tau^2 / 2 within a step",
+        evaluation_point=EVALUATION_POINTS["F_rack_accel"]),
     Var("rack_coupling_stiffness", "parameter", "N/m",
         "k = dF_rack/d rack_y of the connected steering (<= 0; 0: none)", start=0.0, max=0.0),
     Var("rack_coupling_damping", "parameter", "N.s/m",
@@ -82,7 +90,8 @@ COUPLING = (
 )
 
 VARIABLES = (
-    tuple(Var(n, "input", u, d) for n, u, d in INPUTS)
+    tuple(Var(n, "input", u, d, evaluation_point=EVALUATION_POINTS.get(n))
+          for n, u, d in INPUTS)
     + tuple(Var(n, "output", u, d) for n, u, d in OUTPUTS)
     + _parameter_vars()
     + COUPLING
