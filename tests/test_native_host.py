@@ -46,29 +46,41 @@ def host_exe(tmp_path_factory):
     return exe
 
 
-@pytest.fixture(scope="module")
-def suspension(fmu_paths, tmp_path_factory):
-    path = fmu_paths["Suspension"]
-    # a space in the folder name: the resource URI must be decoded right
-    unzip = tmp_path_factory.mktemp("native") / "unzipped FMU"
+def _extracted(path, unzip, inp):
     fmpy.extract(str(path), str(unzip))
     md = fmpy.read_model_description(str(path))
     mid = md.coSimulation.modelIdentifier
     vr = {v.name: v.valueReference for v in md.modelVariables}
     outputs = [v.name for v in md.modelVariables
                if v.causality == "output" and v.type == "Real"]
-    assert INPUT in vr and outputs
+    assert inp in vr and outputs
     return SimpleNamespace(path=path, dir=unzip, md=md, id=mid, vr=vr, outputs=outputs,
                            loader=unzip / "binaries" / "linux64" / f"{mid}.so",
                            inner=unzip / "binaries" / "linux64" / f"{mid}_pythonfmu.so")
 
 
-def run_host(host_exe, fmu, so, cycles=2, mode="", env=None, timeout=60):
+@pytest.fixture(scope="module")
+def suspension(fmu_paths, tmp_path_factory):
+    # a space in the folder name: the resource URI must be decoded right
+    return _extracted(fmu_paths["Suspension"],
+                      tmp_path_factory.mktemp("native") / "unzipped FMU", INPUT)
+
+
+@pytest.fixture(scope="module")
+def steering(fmu_paths, tmp_path_factory):
+    return _extracted(fmu_paths["Steering"], tmp_path_factory.mktemp("native_steering"),
+                      "rack_vy")
+
+
+def run_host(host_exe, fmu, so, cycles=2, mode="", env=None, timeout=60, inp=INPUT, value=FX,
+             ders=()):
+    """``ders``: (input name, order, value) set before every doStep."""
     args = [str(host_exe), str(so), str(fmu.dir / "resources"), fmu.md.guid,
-            str(fmu.vr[INPUT]), repr(FX), str(N_STEPS), repr(STEP),
+            str(fmu.vr[inp]), repr(value), str(N_STEPS), repr(STEP),
             ",".join(str(fmu.vr[n]) for n in fmu.outputs), str(cycles)]
     if mode:
         args.append(mode)
+    args += [f"der={fmu.vr[n]}:{k}:{v!r}" for n, k, v in ders]
     return subprocess.run(args, env=dict(CLEAN_ENV if env is None else env),
                           capture_output=True, text=True, timeout=timeout, cwd="/")
 
@@ -82,7 +94,7 @@ def parse(stdout, n_out):
     return {int(c): rows[rows[:, 0] == c][:, 2:] for c in np.unique(rows[:, 0])}
 
 
-def fmpy_run(fmu, fx=FX):
+def fmpy_run(fmu, fx=FX, inp=INPUT, ders=()):
     """The host's sequence, in this (Python) process through fmpy."""
     s = FMU2Slave(guid=fmu.md.guid, unzipDirectory=str(fmu.dir), modelIdentifier=fmu.id,
                   instanceName="fmpy")
@@ -91,10 +103,13 @@ def fmpy_run(fmu, fx=FX):
         s.setupExperiment(startTime=0.0)
         s.enterInitializationMode()
         s.exitInitializationMode()
-        s.setReal([fmu.vr[INPUT]], [fx])
+        s.setReal([fmu.vr[inp]], [fx])
         vrs = [fmu.vr[n] for n in fmu.outputs]
         rows, t = [], 0.0
         for k in range(1, N_STEPS + 1):
+            if ders:
+                s.setRealInputDerivatives([fmu.vr[n] for n, _, _ in ders],
+                                          [o for _, o, _ in ders], [v for _, _, v in ders])
             s.doStep(currentCommunicationPoint=t, communicationStepSize=STEP)
             t = k * STEP
             rows.append([t, *s.getReal(vrs)])
@@ -141,6 +156,26 @@ def test_c_host_clean_env_equals_fmpy(host_exe, suspension, reference, mode):
                                    err_msg=f"cycle {cycle}")
     # second instantiate/free cycle in the same process: the same run again
     np.testing.assert_array_equal(runs[1], runs[0])
+
+
+@pytest.mark.parametrize("mode", ["", "threads"])
+def test_c_host_input_derivatives_equal_fmpy(host_exe, steering, mode):
+    """A host that interpolates inputs (fmi2SetRealInputDerivatives before
+    every doStep, as a master honouring canInterpolateInputs does) gets in a
+    clean process what fmpy gets in-process, also when each cycle runs in
+    its own thread (the loader hands the derivatives to the slave through
+    thread-local state); and the derivatives act."""
+    ders = [("rack_vy", 1, 2.0), ("rack_vy", 2, -50.0)]      # [m/s^2], [m/s^3]
+    kw = dict(inp="rack_vy", ders=ders)
+    res = run_host(host_exe, steering, steering.loader, cycles=2, mode=mode, value=0.01, **kw)
+    assert res.returncode == 0, f"host failed ({res.returncode}):\n{res.stderr[-3000:]}"
+    ref = fmpy_run(steering, fx=0.01, **kw)
+    plain = fmpy_run(steering, fx=0.01, inp="rack_vy")
+    # the derivatives change the result well above rounding
+    assert np.max(np.abs(ref[:, 1:] - plain[:, 1:])) > 1e-6 * np.max(np.abs(plain[:, 1:]))
+    for cycle, got in parse(res.stdout, len(steering.outputs)).items():
+        np.testing.assert_allclose(got[:, 1:], ref[:, 1:], rtol=1e-12, atol=1e-300,
+                                   err_msg=f"cycle {cycle}")
 
 
 def test_plain_pythonfmu_binary_fails_in_clean_env(host_exe, suspension):

@@ -2,7 +2,8 @@
  * Minimal FMI 2.0 co-simulation host with no Python in the process, as most
  * FMI tools are (tests/test_native_host.py compiles and runs it).
  *
- * usage: host SO RESOURCES_DIR GUID VR_IN VALUE_IN N_STEPS STEP VR_OUTS CYCLES [reload|threads]
+ * usage: host SO RESOURCES_DIR GUID VR_IN VALUE_IN N_STEPS STEP VR_OUTS CYCLES
+ *             [reload|threads] [der=VR:ORDER:VALUE ...]
  *   SO          binaries/linux64/<modelIdentifier>.so of an extracted FMU
  *   VR_OUTS     comma-separated value references of Real outputs
  *   CYCLES      instantiate ... freeInstance cycles in this one process
@@ -10,6 +11,8 @@
  *               some tools, fmpy among them, do)
  *   threads     run each cycle in a new thread that ends with the cycle (the
  *               first fmi2Instantiate, which starts Python, included)
+ *   der=...     fmi2SetRealInputDerivatives(VR, ORDER, VALUE) before every
+ *               fmi2DoStep (up to 8, as a master that interpolates inputs)
  * stdout: CSV "cycle,step,time,<VR_OUTS...>" with %.17g values.
  * exit: 0 ok, 2 dlopen failed, 3 missing function, 4 instantiate failed,
  *       5 an FMI call failed, 6 no thread, 1 usage.
@@ -70,7 +73,10 @@ struct run {
     const char *so, *uri, *guid;
     fmi2ValueReference vr_in, vr_out[256];
     fmi2Real value, h;
-    size_t nout;
+    size_t nout, nder;
+    fmi2ValueReference der_vr[8];
+    fmi2Integer der_order[8];
+    fmi2Real der_value[8];
     int nsteps, reload, cyc;
     void *lib;
 };
@@ -100,6 +106,8 @@ static void *cycle(void *arg) {
     fmi2SetRealTYPE *setReal = sym(lib, "fmi2SetReal");
     fmi2GetRealTYPE *getReal = sym(lib, "fmi2GetReal");
     fmi2DoStepTYPE *doStep = sym(lib, "fmi2DoStep");
+    fmi2SetRealInputDerivativesTYPE *setDer =
+        r->nder ? sym(lib, "fmi2SetRealInputDerivatives") : NULL;
     fmi2TerminateTYPE *terminate = sym(lib, "fmi2Terminate");
     fprintf(stderr, "host: FMI %s, platform %s\n", getVersion(), getTypesPlatform());
 
@@ -117,6 +125,7 @@ static void *cycle(void *arg) {
     CHECK(setReal(c, &r->vr_in, 1, &r->value));
     fmi2Real t = 0.0, y[256];
     for (int k = 1; k <= r->nsteps; k++) {
+        if (setDer) CHECK(setDer(c, r->der_vr, r->nder, r->der_order, r->der_value));
         CHECK(doStep(c, t, r->h, fmi2True));
         t = k * r->h;
         CHECK(getReal(c, r->vr_out, r->nout, y));
@@ -130,13 +139,27 @@ static void *cycle(void *arg) {
 }
 
 int main(int argc, char **argv) {
-    const char *mode = argc == 11 ? argv[10] : "";
-    if (!(argc == 10 || (argc == 11 && (!strcmp(mode, "reload") || !strcmp(mode, "threads"))))) {
+    static struct run r;
+    const char *mode = "";
+    int bad = argc < 10;
+    for (int i = 10; i < argc && !bad; i++) {
+        unsigned vr;
+        int order;
+        double v;
+        if (!strcmp(argv[i], "reload") || !strcmp(argv[i], "threads"))
+            mode = argv[i];
+        else if (r.nder < 8 && sscanf(argv[i], "der=%u:%d:%lf", &vr, &order, &v) == 3) {
+            r.der_vr[r.nder] = vr;
+            r.der_order[r.nder] = order;
+            r.der_value[r.nder++] = v;
+        } else
+            bad = 1;
+    }
+    if (bad) {
         fprintf(stderr, "usage: %s SO RESOURCES GUID VR_IN VALUE N STEP VR_OUTS CYCLES "
-                "[reload|threads]\n", argv[0]);
+                "[reload|threads] [der=VR:ORDER:VALUE ...]\n", argv[0]);
         return 1;
     }
-    static struct run r;
     static char uri[8192];
     to_uri(argv[2], uri, sizeof uri);
     r.so = argv[1];
