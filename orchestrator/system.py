@@ -12,7 +12,7 @@ The shimmy system: instances ``suspension``, ``tire_left``, ``tire_right``,
     suspension ── wheel-centre motion, toe, camber ──> tire_left / tire_right
     tire_* ── wheel-centre forces and moments ──> suspension
     suspension ── rack displacement and velocity ──> steering
-    steering ── rack force and its held-rack rate ──> suspension
+    steering ── rack force, its column part and held-rack rates ──> suspension
 """
 
 from __future__ import annotations
@@ -104,7 +104,8 @@ def _shimmy_connections():
             Connection("suspension", "rack_vy", "steering", "rack_vy"),
             Connection("steering", "F_rack", "suspension", "F_rack"),
             Connection("steering", "F_rack_rate", "suspension", "F_rack_rate"),
-            Connection("steering", "F_rack_accel", "suspension", "F_rack_accel")]
+            Connection("steering", "F_rack_accel", "suspension", "F_rack_accel"),
+            Connection("steering", "F_rack_column", "suspension", "F_rack_column")]
     return con
 
 
@@ -191,7 +192,8 @@ def shimmy_system(fmu_paths, vehicle=None, case=None, experiment=None):
             params.update(vehicle_parameters(vehicle, SPECS[models[inst]].slave_class().VARIABLES))
         if inst == "suspension":
             k, c = rack_coupling(vehicle, case.get("steering", {}))
-            params.update({"rack_coupling_stiffness": k, "rack_coupling_damping": c})
+            params.update({"rack_coupling_stiffness": k, "rack_coupling_damping": c,
+                           "rack_coupling_column_force": True})
         params.update(case.get(inst, {}))
         comps.append(Component(inst, str(fmu_paths[models[inst]]), params))
     return System("shimmy", comps, _shimmy_connections(), experiment or Experiment())

@@ -3,9 +3,10 @@ engine, runs the exported .ssp unchanged, and its steering torque equals the
 orchestrator's ``--algorithm jacobi --extrapolation none`` run of the same
 SSP at the same step (libcosim's fixed-step algorithm is that Jacobi scheme).
 
-The step is 0.1 ms: plain Jacobi (either engine) of the shipped system
-diverges within 0.1-0.5 s at 1 ms and 0.5 ms, so a comparison there would
-compare two blow-ups."""
+At the shipped default step, 1 ms, over 2 s: plain Jacobi of the shipped
+system is stable since the Suspension takes the Steering's state-only
+column force (``rack_coupling_column_force``); before, both engines
+diverged within 0.1-0.5 s at 1 ms and the check had to run at 0.1 ms."""
 
 from pathlib import Path
 
@@ -18,8 +19,8 @@ from orchestrator.system import Experiment, case_parameters, shimmy_system
 master = pytest.importorskip("orchestrator.master")
 pytest.importorskip("libcosimpy")
 
-H = 1e-4
-N = 1000  # 0.1 s
+H = 1e-3
+N = 2000  # 2 s
 MODELS = ("Suspension", "Tire", "Road", "Steering")
 
 
@@ -63,6 +64,7 @@ def test_libcosim_equals_orchestrator_jacobi(ssp, tmp_path):
     ours = ours[1:]  # libcosim's values after each step: t = h, 2h, ..., N h
     scale = np.max(np.abs(ours))
     assert scale > 1e-3  # a real signal, not two zero runs
+    assert np.all(np.isfinite(ours)) and scale < 1e3  # and bounded (steering torque [N m])
     err = np.max(np.abs(theirs - ours)) / scale
     print(f"libcosim vs orchestrator jacobi: max relative deviation {err:.2e}")
     assert err <= 1e-6, f"max relative deviation {err:.2e}"

@@ -80,6 +80,30 @@ def test_input_derivatives_are_what_makes_the_torque_accurate(fmu_paths):
     Master(system, evaluation_point={"steering.rack_vy": 0.0}, input_derivatives=False).close()
 
 
+def test_jacobi_is_stable_at_the_default_step(fmu_paths, reference_10s):
+    """Jacobi (libcosim's scheme) at 1 ms over 10 s stays bounded and near
+    the monolithic run since the Suspension takes the Steering's state-only
+    column force; with the held rack force instead (the Steering's F_rack,
+    evaluated at the previous step's rack position) it diverges.
+
+    Measured: torque 4.5 %, x_left 2.2 % (jacobi + linear; first order in
+    the step, as Jacobi's one-step delay of the tire loop implies).  Bounds
+    at about 1.3x."""
+    t, ref = reference_10s[1e-3]
+    res = _run(fmu_paths, 10.0, 1e-3, algorithm="jacobi", extrapolation="linear")
+    assert res.complete
+    e_t, e_x = rel_rms(res[TORQUE], ref[TORQUE]), rel_rms(res[XL], ref[XL])
+    print(f"jacobi + linear at 1 ms: torque {100 * e_t:.2f} %, x_left {100 * e_x:.2f} %")
+    assert e_t <= 0.06 and e_x <= 0.03
+    case = {k: dict(v) for k, v in CASE.items()}
+    case["suspension"]["rack_coupling_column_force"] = False
+    system = shimmy_system(fmu_paths, None, case, Experiment(0.0, 2.0, 1e-3))
+    held = Master(system, outputs=[TORQUE], algorithm="jacobi", extrapolation="linear").run()
+    n = len(held.time)
+    assert not held.complete or not (
+        np.max(np.abs(held[TORQUE])) < 10 * np.max(np.abs(ref[TORQUE][:n])))
+
+
 def test_default_scheme_converges_second_order(fmu_paths):
     """Reduced convergence check (the full table is the benchmark script):
     2 s at 1 and 0.5 ms."""
@@ -281,7 +305,8 @@ def test_held_input_evaluation_points_come_from_the_fmu_annotations(fmu_paths, t
     ep = evaluation_points(fmu_paths)
     assert {k: v for k, v in ep.items() if v != 0.5} == {
         "suspension.F_rack": 0.0, "suspension.F_rack_rate": 0.0,
-        "suspension.F_rack_accel": 0.0, "steering.rack_y": 0.0}
+        "suspension.F_rack_accel": 0.0, "suspension.F_rack_column": 0.0,
+        "steering.rack_y": 0.0}
     assert ep["steering.rack_vy"] == 0.5 and ep["tire_left.z_road"] == 0.5
     # instance.variable overrides the annotation
     assert evaluation_points(fmu_paths, evaluation_point={"suspension.F_rack": 0.25})[
@@ -289,7 +314,7 @@ def test_held_input_evaluation_points_come_from_the_fmu_annotations(fmu_paths, t
 
     def strip(xml):
         out, n = re.subn(r"\s*<Annotations>.*?</Annotations>", "", xml, flags=re.S)
-        assert n >= 3  # F_rack, F_rack_rate, F_rack_accel
+        assert n == 4  # F_rack, F_rack_rate, F_rack_accel, F_rack_column
         return out
 
     paths = dict(fmu_paths)

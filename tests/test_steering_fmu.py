@@ -148,7 +148,7 @@ def test_model_description_dependencies_and_units(fmu):
                         "steering_wheel_angle": set(), "steering_wheel_rate": set(),
                         "steering_wheel_acceleration": set(),
                         "F_rack_rate": {"rack_y", "rack_vy"},
-                        "F_rack_accel": {"rack_y", "rack_vy"}}
+                        "F_rack_accel": {"rack_y", "rack_vy"}, "F_rack_column": set()}
         assert all(v.unit for v in s.md.modelVariables if v.type == "Real")
         assert s.var["steering.c_factor_m_per_rev"].unit == "m/rev"
         assert s.md.coSimulation.canGetAndSetFMUstate
@@ -177,6 +177,30 @@ def test_held_rack_force_derivatives(fmu):
         # Differences over 1e-5 s: O(d) and O(d^2) terms far below the tolerances.
         assert (f1 - f0) / d == pytest.approx(rate + acc * d / 2, rel=1e-3)
         assert (f2 - 2 * f1 + f0) / d ** 2 == pytest.approx(acc, rel=2e-2)
+    finally:
+        s.close()
+
+
+def test_column_force_is_the_rack_force_without_its_rack_terms(fmu):
+    """F_rack = F_rack_column + k rack_y + c rack_vy with the closed-form
+    Jacobian k = -g^2 k_i, c = -g^2 c_c - c_r; F_rack_column moves with the
+    column state only (a set of the rack inputs leaves it alone)."""
+    p = _params()
+    g = gear_ratio(p)
+    ky = -g * g * p.intermediate_shaft                          # dF/dy [N/m]
+    kv = -g * g * p.column_damping - p.rack_damping             # dF/dv [N s/m]
+    s = Session(fmu).init()
+    try:
+        for k in range(30):  # a non-trivial column state
+            t = k * 1e-3
+            s.set({"rack_y": 1e-3 * math.sin(60 * t), "rack_vy": 6e-2 * math.cos(60 * t)})
+            s.fmu.doStep(t, 1e-3)
+        f, fc = s.get(["F_rack", "F_rack_column"])
+        y, v = 1e-3 * math.sin(60 * t), 6e-2 * math.cos(60 * t)  # the inputs last set
+        assert abs(fc) > 1.0  # the column carries force: not a trivial identity
+        assert f == pytest.approx(fc + ky * y + kv * v, rel=1e-9)
+        s.set({"rack_y": 2e-3, "rack_vy": -0.1})
+        assert s.get(["F_rack_column"])[0] == fc
     finally:
         s.close()
 

@@ -221,3 +221,45 @@ def test_without_native_loader_errors_are_fatal(tmp_path):
         assert any("Fx_left" in m for m in s.messages)
     finally:
         s.close()
+
+
+def test_rack_coupling_column_force_is_the_held_rack_force_form(fmu):
+    """rack_coupling_column_force: the column's force F_rack_column plus the
+    Jacobian on the suspension's own rack equals the held-force form fed
+    with F_rack = F_rack_column + k y0 + c v0 at every step start (the
+    consistent rack force); a zero column force (negative control) moves
+    the rack differently."""
+    from orchestrator.system import rack_coupling
+
+    k, c = rack_coupling()
+    params = {"rack_coupling_stiffness": k, "rack_coupling_damping": c}
+
+    def run(column, scale=1.0):
+        s = Session(fmu).init({**params, "rack_coupling_column_force": column})
+        try:
+            rows = []
+            for n in range(60):
+                t = n * 1e-3
+                fc = scale * 200.0 * math.sin(40.0 * t)                  # [N]
+                inputs = {"Fx_left": 800.0 * math.sin(90.0 * t),
+                          "F_rack_rate": scale * 8000.0 * math.cos(40.0 * t),
+                          "F_rack_accel": -scale * 320000.0 * math.sin(40.0 * t)}
+                if column:
+                    inputs["F_rack_column"] = fc
+                else:
+                    y0, v0 = s.get(["rack_y", "rack_vy"])
+                    inputs["F_rack"] = fc + k * y0 + c * v0
+                s.set(inputs)
+                s.fmu.doStep(t, 1e-3)
+                rows.append(s.get(["rack_y", "rack_vy", "x_left"]))
+            return np.array(rows)
+        finally:
+            s.close()
+
+    held, column = run(False), run(True)
+    assert np.abs(column[:, 0]).max() > 0
+    # same arithmetic up to the order of two sums: rounding of k y0 (~1e4 N)
+    for i, name in enumerate(["rack_y", "rack_vy", "x_left"]):
+        np.testing.assert_allclose(column[:, i], held[:, i], rtol=0,
+                                   atol=1e-9 * np.abs(held[:, i]).max(), err_msg=name)
+    assert np.abs(run(True, scale=0.0) - column)[:, 0].max() > 1e-3 * np.abs(column[:, 0]).max()

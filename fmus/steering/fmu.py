@@ -150,6 +150,7 @@ class Steering(TableSlave):
         D = self._D
         structure = dict(FEEDTHROUGH_STRUCTURE)
         structure.update({n: ["rack_y", "rack_vy"] for n, _, _ in COUPLING_OUTPUTS})
+        structure["F_rack_column"] = []  # the state's part only
         deps = {o: list(structure[o]) for o in self.outputs}
         # The structure must cover every nonzero of D (no hidden feedthrough).
         for i, o in enumerate(self.outputs):

@@ -284,22 +284,29 @@ def state_space(p: SteeringParameters | None = None) -> StateSpace:
                       tuple(n for n, _, _ in OUTPUTS))
 
 
-#: Coupling outputs (for a master that extrapolates the rack force): the
-#: first and second time derivatives of ``F_rack`` with the rack held.
+#: Coupling outputs, for the suspension's rack coupling: the first and
+#: second time derivatives of ``F_rack`` with the rack held, and the
+#: column's part ``C_F x`` of ``F_rack = C_F x + D_F u`` (state only, no
+#: feedthrough: the suspension adds ``D_F u`` with its own rack motion, so a
+#: master that delivers ``F_rack`` a step late, as Jacobi does, cannot make
+#: the stiff shaft act on a stale rack position).
 COUPLING_OUTPUTS = (
     ("F_rack_rate", "N/s", "rate of the rack force with the rack held (the column's part of "
                            "dF_rack/dt), for the suspension's rack coupling"),
     ("F_rack_accel", "N/s2", "second time derivative of the rack force with the rack held"),
+    ("F_rack_column", "N", "column's part of the rack force, F_rack with the rack at rest in "
+                           "its centre position (F_rack = F_rack_column + dF/dy rack_y + "
+                           "dF/dv rack_vy), for the suspension's rack coupling"),
 )
 
 
 def coupling_rows(ss: StateSpace):
-    """C (2, 4) and D (2, 2) of :data:`COUPLING_OUTPUTS`: with the rack
+    """C (3, 4) and D (3, 2) of :data:`COUPLING_OUTPUTS`: with the rack
     inputs held, ``F = C_F x + D_F u`` has ``F' = C_F x'`` and
-    ``F'' = C_F A x'``, ``x' = A x + B u``."""
+    ``F'' = C_F A x'``, ``x' = A x + B u``; the column's part is ``C_F x``."""
     cf = ss.C[0]
-    C = np.vstack([cf @ ss.A, cf @ ss.A @ ss.A])
-    D = np.vstack([cf @ ss.B, cf @ ss.A @ ss.B])
+    C = np.vstack([cf @ ss.A, cf @ ss.A @ ss.A, cf])
+    D = np.vstack([cf @ ss.B, cf @ ss.A @ ss.B, np.zeros(ss.B.shape[1])])
     return C, D
 
 

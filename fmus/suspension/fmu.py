@@ -8,16 +8,27 @@ Discretization (zero-order hold, exact for piecewise-constant inputs)::
 Rack coupling.  The steering's intermediate shaft is by far the stiffest
 link across an FMU boundary (about 3e7 N/m at the rack), so a rack force
 held over a step limits the accuracy.  Within a step the rack force is
-taken as ``F(tau) = F_rack + F_rack_rate tau + F_rack_accel tau^2 / 2 +
-k (y(tau) - y0) + c (v(tau) - v0)``: the steering's own rack-force Jacobian ``k``, ``c`` (parameters
-``rack_coupling_*``, its D matrix) acts implicitly inside this exact
-integrator, and the column's contribution moves at the steering's held-rack
-rate and second rate (inputs).  With all of them zero (defaults) this is the
-plain held rack force.  Exact for that input model via one augmented
-matrix exponential, cached per step size.
+taken as::
 
-cached per step size, so the result does not depend on how a master splits
-its steps.  Every numeric value of the vehicle data set is a parameter
+    F(tau) = s0 + F_rack_rate tau + F_rack_accel tau^2 / 2 + k y(tau) + c v(tau)
+
+with the steering's rack-force Jacobian ``k``, ``c`` (parameters
+``rack_coupling_*``, its D matrix) acting implicitly on the suspension's own
+rack motion ``y, v`` inside this exact integrator, and the column's part
+``s0`` moving at the steering's held-rack rate and second rate (inputs).
+``s0`` is the steering's ``F_rack_column`` (input; parameter
+``rack_coupling_column_force`` true, as the shipped system binds it): a
+state-only output of the steering, so the coupling stays consistent when a
+master delivers the steering's outputs a step late (Jacobi: 1 ms is stable,
+where the rack force evaluated at the previous step's rack position made
+the shaft act on a stale rack and diverged).  Otherwise ``s0 = F_rack -
+k y0 - c v0`` from the held rack force and the rack state at the step
+start.  With all coupling parameters zero (defaults) this is the plain held
+rack force.  Exact for that input model via one augmented matrix
+exponential, cached per step size, so the result does not depend on how a
+master splits its steps.
+
+Every numeric value of the vehicle data set is a parameter
 (vectors as ``key[1]``, ``key[2]``, ``key[3]``); the model is rebuilt from
 them at exitInitializationMode.  This slave maps FMI variables to the
 physics modules and nothing more.
@@ -70,7 +81,8 @@ def _parameter_vars():
 #: coupling extrapolates the rack force over the step itself from its value
 #: and rates there (a mid-step F_rack shifts it by h/2: 3.7 % torque error
 #: instead of 0.19 % at 1 ms, ``benchmarks/accuracy_table.py``).
-EVALUATION_POINTS = {"F_rack": 0.0, "F_rack_rate": 0.0, "F_rack_accel": 0.0}
+EVALUATION_POINTS = {"F_rack": 0.0, "F_rack_rate": 0.0, "F_rack_accel": 0.0,
+                     "F_rack_column": 0.0}
 
 #: Rack coupling (see the module docstring): the rack force's rate with the
 #: rack held and the connected steering's rack-force Jacobian.
@@ -83,6 +95,17 @@ COUPLING = (
         "Second rate of the rack force with the rack held (the steering's F_rack_accel): "
         "adds F_rack_accel tau^2 / 2 within a step",
         evaluation_point=EVALUATION_POINTS["F_rack_accel"]),
+    Var("F_rack_column", "input", "N",
+        "Column's part of the rack force (the steering's F_rack_column, state only): with "
+        "rack_coupling_column_force the rack force within a step is F_rack_column + "
+        "F_rack_rate tau + F_rack_accel tau^2 / 2 + k y + c v (F_rack then enters the tie-rod "
+        "force outputs only)",
+        evaluation_point=EVALUATION_POINTS["F_rack_column"]),
+    Var("rack_coupling_column_force", "parameter", "1",
+        "true: the rack coupling takes the column's force from F_rack_column and adds k y + "
+        "c v with the suspension's own rack motion (consistent when the steering's outputs "
+        "arrive a step late, as in Jacobi); false: from F_rack - k y0 - c v0",
+        start=False, kind="Boolean"),
     Var("rack_coupling_stiffness", "parameter", "N/m",
         "k = dF_rack/d rack_y of the connected steering (<= 0; 0: none)", start=0.0, max=0.0),
     Var("rack_coupling_damping", "parameter", "N.s/m",
@@ -128,6 +151,7 @@ class Suspension(TableSlave):
         self._disc = {}
         self._k = params["rack_coupling_stiffness"]
         self._c = params["rack_coupling_damping"]
+        self._column = bool(params["rack_coupling_column_force"])
         self._ir = self.ss.inputs.index("F_rack")
         self._cy = self.ss.C[self.ss.outputs.index("rack_y")]
         self._cv = self.ss.C[self.ss.outputs.index("rack_vy")]
@@ -168,7 +192,10 @@ class Suspension(TableSlave):
         Ad, Bs, Br, Ba, Bd = self._discrete(h)
         self._read_inputs()
         x = self.x
-        s0 = self.u[self._ir] - self._k * (self._cy @ x) - self._c * (self._cv @ x)
+        if self._column:
+            s0 = self.values["F_rack_column"]
+        else:
+            s0 = self.u[self._ir] - self._k * (self._cy @ x) - self._c * (self._cv @ x)
         self.x = (Ad @ x + Bs * s0 + Br * self.values["F_rack_rate"]
                   + Ba * self.values["F_rack_accel"] + Bd @ self.u)
 
@@ -179,3 +206,4 @@ class Suspension(TableSlave):
 
     # Tie-rod forces have direct feedthrough of the wheel forces.
     FEEDTHROUGH = True
+    _column = False  # rack_coupling_column_force, set at initialization
