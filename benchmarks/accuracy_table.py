@@ -16,7 +16,8 @@ Not a test (it takes several minutes): run it as
   ``--stability-steps`` whose ``--stability-time`` run (default 2 s) stays
   bounded (``max |torque|`` below 10x the monolithic one);
 * evaluation point: the gauss-seidel + linear error at 1 ms for the
-  Suspension/Tire held inputs evaluated at 0, 0.5 and 1 of the step;
+  Suspension/Tire held inputs evaluated at 0, 0.5 and 1 of the step (the
+  Suspension's rack-coupling inputs stay at the step start);
 * input derivatives: gauss-seidel + linear/quadratic at 1 ms with the
   Steering's rack inputs held (``input_derivatives=False``: rack_y at the
   step start, rack_vy at mid-step) instead of interpolated.
@@ -45,6 +46,7 @@ from orchestrator.master import ALGORITHMS, EXTRAPOLATIONS, Master, atomic_write
 from orchestrator.system import Experiment, case_parameters, shimmy_system  # noqa: E402
 
 OUTPUTS = ["steering.steering_torque", "suspension.x_left"]
+RACK_COUPLING_INPUTS = ("F_rack", "F_rack_rate", "F_rack_accel", "F_rack_column")
 STEPS = [2e-3, 1e-3, 5e-4, 2.5e-4]
 
 
@@ -141,6 +143,9 @@ def main(argv=None):
     evals = {}
     for theta in (0.0, 0.5, 1.0):
         ep = {"suspension": theta, "tire_left": theta, "tire_right": theta}
+        # the rack-coupling inputs stay at the step start, as the Suspension
+        # asks (HeldInput annotations): the coupling extrapolates them itself
+        ep.update({f"suspension.{n}": 0.0 for n in RACK_COUPLING_INPUTS})
         res, _ = cosim(paths, case, T, 1e-3, "gauss-seidel", "linear", ep)
         ok = bounded(res, refs[1e-3])
         evals[str(theta)] = rel_rms(res[OUTPUTS[0]], refs[1e-3][OUTPUTS[0]]) if ok else None

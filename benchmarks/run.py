@@ -39,9 +39,9 @@ overhead
 libcosim
     The same SSP (``write_ssp``) in libcosim (libcosimpy, log level warning)
     and in our master with the scheme libcosim implements (plain Jacobi,
-    no extrapolation), at 0.1 ms: plain Jacobi of this system diverges at
-    1 ms and 0.5 ms (stiff direct-feedthrough rack/intermediate-shaft loop,
-    see tests/test_cross_engine.py), so 0.1 ms is the step both can run.
+    no extrapolation), at the default 1 ms (stable since the Suspension
+    takes the Steering's state-only column force; see
+    tests/test_cross_engine.py).
     Ratio = libcosim wall / our wall for the same simulated time, load and
     initialization included; the two torques are checked to agree [ours >= 5x
     faster].  Per-step costs are also reported (FMU costs do not depend on
@@ -304,7 +304,7 @@ def case_overhead(paths, stop, repeat):
             "null_fmu_loop_per_step_us": med(null_loops) / n_steps * 1e6}
 
 
-def case_libcosim(paths, stop, repeat, step=1e-4):
+def case_libcosim(paths, stop, repeat, step=1e-3):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -608,7 +608,7 @@ def main(argv=None):
         ("call_floor", lambda: case_call_floor(paths, 5000 if q else 20000)),
         ("cosim", lambda: case_cosim(paths, stop, rep)),
         ("overhead", lambda: case_overhead(paths, 1.0 if q else 2.0, rep)),
-        ("libcosim", lambda: case_libcosim(paths, 0.2 if q else 0.5, 3 if q else 3)),
+        ("libcosim", lambda: case_libcosim(paths, 2.0 if q else 5.0, 3)),
         ("monolithic", lambda: case_monolithic(10.0, rep)),
         ("modal", lambda: case_modal(5 if q else 15)),
         ("transfer", lambda: case_transfer(3 if q else 7)),

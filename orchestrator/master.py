@@ -88,7 +88,9 @@ error against the monolithic LTI reference on the same grid, torque /
 x_left; "unstable": the run diverges)::
 
     scheme                   2 ms              1 ms              0.5 ms              0.25 ms             order
-    jacobi none|lin|quad     unstable          unstable          unstable            unstable            -
+    jacobi none              35.2 % / 13.3 %   12.3 % / 5.52 %   6.00 % / 2.56 %     2.94 % / 1.24 %     1.18
+    jacobi linear            32.1 % / 6.13 %   4.46 % / 2.16 %   1.84 % / 0.961 %    1.07 % / 0.471 %    1.60
+    jacobi quadratic         33.4 % / 5.61 %   4.73 % / 2.10 %   1.80 % / 0.957 %    1.06 % / 0.472 %    1.63
     gauss-seidel none        16.3 % / 2.91 %   5.97 % / 1.38 %   2.47 % / 0.672 %    1.12 % / 0.333 %    1.29
     gauss-seidel linear      0.768 % / 0.516 % 0.192 % / 0.129 % 0.0498 % / 0.0323 % 0.0128 % / 0.0081 % 1.97
     gauss-seidel quadratic   0.509 % / 0.142 % 0.136 % / 0.026 % 0.0378 % / 0.0060 % 0.0101 % / 0.0015 % 1.88
@@ -100,18 +102,24 @@ and divergence at 2 ms.  "none" sends no derivatives, so its row is the
 same either way.)
 
 Largest stable step (2 s runs, candidates 0.25-5 ms): 2 ms for every
-Gauss-Seidel variant (with the rack coupling; 1 ms before it), 0.25 ms for
-Jacobi (diverging over 10 s).  What limits the step is the intermediate
-shaft (2000 N m/rad, i.e. 3.2e7 N/m at the rack): it couples the
-Suspension's rack to the Steering's pinion across the FMU boundary, a stiff
-direct-feedthrough loop.  Jacobi delays it by a step and is unstable;
-Gauss-Seidel removes the delay, and the Suspension integrates the shaft
-within the step from the Steering's rack-force Jacobian and held-rack rates.
+scheme (Gauss-Seidel: 1 ms before the rack coupling; Jacobi: 0.25 ms and
+divergent over 10 s before the column force).  What limits the step is the
+intermediate shaft (2000 N m/rad, i.e. 3.2e7 N/m at the rack): it couples
+the Suspension's rack to the Steering's pinion across the FMU boundary, a
+stiff direct-feedthrough loop.  The Suspension integrates the shaft within
+the step from the Steering's rack-force Jacobian, the column's part of the
+rack force (``F_rack_column``, a state-only output) and the held-rack
+rates, the Jacobian acting on its own rack motion: so also Jacobi, which
+delivers the Steering's outputs a step late, stays stable (with the
+Steering's ``F_rack``, evaluated at the previous step's rack position, it
+diverged).  Jacobi keeps the one-step delay of the other loops (tires):
+order 1.2-1.6.
 
-Evaluation point of every zero-order-hold input at once (Suspension, Tires,
-including the Suspension's F_rack, which the rack coupling needs at the step
-start; gauss-seidel linear, 1 ms, torque): 0 3.98 %, 0.5 3.70 %, 1 6.95 %;
-the FMUs' annotated points (F_rack at 0, the rest at 0.5) give 0.192 %.
+Evaluation point of every zero-order-hold input at once (Suspension and
+Tires; the Suspension's rack-coupling inputs kept at the step start, where
+its annotations ask for them; gauss-seidel linear, 1 ms, torque): 0 3.98 %,
+0.5 0.192 % (the default), 1 4.11 %.  Moving the rack-coupling inputs to
+the midpoint as well diverges.
 
 Default: ``gauss-seidel`` + ``quadratic`` (most accurate, stable up to 2 ms).
 

@@ -79,8 +79,8 @@ def _parameter_vars():
 
 #: Inputs a master should sample at the step start, not mid-step: the rack
 #: coupling extrapolates the rack force over the step itself from its value
-#: and rates there (a mid-step F_rack shifts it by h/2: 3.7 % torque error
-#: instead of 0.19 % at 1 ms, ``benchmarks/accuracy_table.py``).
+#: and rates there (sampled mid-step, with the other inputs, the shipped
+#: system diverges at 1 ms; ``benchmarks/accuracy_table.py``).
 EVALUATION_POINTS = {"F_rack": 0.0, "F_rack_rate": 0.0, "F_rack_accel": 0.0,
                      "F_rack_column": 0.0}
 
