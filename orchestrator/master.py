@@ -131,7 +131,18 @@ output interval must be multiples of every macro step.
 Recording and failures
 ----------------------
 Selected outputs are recorded every ``output_interval`` (a multiple of the
-step) into a preallocated array; :meth:`Result.write` writes the CSV in the
+step) into a preallocated array.  A recorded output with direct
+feedthrough is consistent with the inputs at the recording time
+(``consistent_outputs``, default): an FMU that was read before all its
+sources had stepped (Jacobi; in Gauss-Seidel the Suspension, whose tie-rod
+forces depend on the tire and rack forces that come later in the order)
+gets the newest samples as inputs at the recording point and is read again,
+in the order of the direct outputs' graph; record only, the dynamics are
+untouched.  Measured (default scheme, 1 ms, 2 s): tie-rod force 0.28 %
+against the monolithic run instead of 5.1 % as read after doStep (Jacobi:
+7.1 % instead of 61 %), for two more FMI calls per recorded step (about
++20 % wall time on ``shimmy run``, which records the tie-rod forces).
+:meth:`Result.write` writes the CSV in the
 FMI cross-check form (first column ``"time"``, then ``"instance.variable"``)
 and ``summary.json``, both atomically (temporary file + ``os.replace``).
 When an FMU call fails (status discard, error or fatal; or an instance that
@@ -479,6 +490,7 @@ class _Unit:
                  "groups", "held_points",
                  "src_cols", "post_set", "skip_pre", "col0", "instantiated",
                  "interp", "Wd", "du", "du_ptr", "der_vr", "der_order", "n_der", "set_der",
+                 "rf_ptr", "rf_u", "rf_uptr", "rf_names",
                  "tmp_d")
 
     def __init__(self, comp, md, path):
@@ -530,12 +542,17 @@ class Master:
         extrapolation, their time derivatives there from the same
         polynomial (``fmi2SetRealInputDerivatives``); its inputs have no
         evaluation point.  False: it is treated like any other FMU.
+    consistent_outputs : bool, optional
+        True (default): a recorded output with direct feedthrough is read
+        after its FMU got the inputs of the recording time (see "Recording
+        and failures"); False: as read after ``doStep`` (libcosim's
+        observer values).
     """
 
     def __init__(self, system, step=None, start_time=None, stop_time=None,
                  algorithm=DEFAULT_ALGORITHM, extrapolation=DEFAULT_EXTRAPOLATION,
                  evaluation_point=None, outputs=None, output_interval=None, unzip_dir=None,
-                 order=None, input_derivatives=True):
+                 order=None, input_derivatives=True, consistent_outputs=True):
         import fmpy
 
         order_arg = order
@@ -776,6 +793,48 @@ class Master:
             u.skip_pre = (u.post_set and not any(u.theta) and self.lcm == 1
                           and all(pos[s] < pos[u.name] for s, _ in u.in_src))
 
+        # -- consistent recording.  An output with direct feedthrough read
+        # after doStep reflects the inputs set before the step, not those at
+        # the recording time (Jacobi; Gauss-Seidel with a source later in
+        # the order, or without the post-step set because no connected
+        # output needs it).  At a recording point such an FMU gets the newest
+        # samples as inputs and its outputs are read again, into a copy of
+        # the exchange row: record only, the dynamics are not touched (the
+        # next step sets its own inputs before doStep).  FMUs go in the order
+        # of the graph of direct outputs, so a refreshed output is read after
+        # the refreshed outputs it depends on.
+        self.refresh = []
+        self.G_rec = np.zeros(max(self.nG, 1))
+        direct = {}  # unit -> its gathered outputs that depend on a connected input
+        for u in self.units:
+            connected = set(u.in_names)
+            direct[u.name] = {o for o in u.out_names
+                              if deps[u.name].get(o, set()) is None
+                              or deps[u.name].get(o, set()) & connected}
+        edges = []
+        for u in self.units:
+            for name, (src, var) in zip(u.in_names, u.in_src):
+                if var in direct[src] and any(
+                        deps[u.name].get(o, set()) is None or name in deps[u.name].get(o, set())
+                        for o in direct[u.name]):
+                    edges.append((src, u.name))
+        refresh_order, _ = gauss_seidel_order([u.name for u in self.units], edges)
+        changed = set()
+        for name in refresh_order:
+            u = self.by_name[name]
+            if not (consistent_outputs and direct[u.name]):
+                continue
+            as_read = u.post_set and all(pos[s] < pos[u.name] for s, _ in u.in_src)
+            if as_read and not any(src_var in changed for src_var in u.in_src):
+                continue
+            changed |= {(u.name, o) for o in direct[u.name]}
+            dptr_ = ctypes.POINTER(ctypes.c_double)
+            u.rf_ptr = self.G_rec[u.col0:u.col0 + u.n_out].ctypes.data_as(dptr_)
+            u.rf_u = np.zeros(u.n_in)
+            u.rf_uptr = u.rf_u.ctypes.data_as(dptr_)
+            u.rf_names = sorted(direct[u.name])
+            self.refresh.append(u)
+
         # -- recording
         macro = self.lcm * self.h
         oi = macro if output_interval is None else float(output_interval)
@@ -804,6 +863,7 @@ class Master:
                 "evaluation_point": {f"{u.name}.{n}": th for u in self.units if not u.interp
                                      for n, th in zip(u.in_names, u.theta)},
                 "input_derivatives": {u.name: self.degree for u in self.units if u.interp},
+                "consistent_outputs": {u.name: u.rf_names for u in self.refresh},
                 "step_ratio": {u.name: u.ratio for u in self.units},
                 "direct_feedthrough": [u.name for u in self.units if u.dft],
                 "algebraic_loops": list(self.loops),
@@ -961,7 +1021,20 @@ class Master:
 
     def _record(self, t):
         row = self.rec[self.rows]
-        self.G[0].take(self.rec_cols, out=row)
+        if self.refresh:
+            g = self.G_rec
+            g[:] = self.G[0]
+            for u in self.refresh:
+                g.take(u.src_cols, out=u.rf_u)
+                st = u.set_real(u.c, u.in_vr, u.n_in, u.rf_uptr)
+                if isinstance(st, int) and st > 1:
+                    raise _Fail(u, "fmi2SetReal", _STATUS[st] if st < 6 else str(st), t)
+                st = u.get_real(u.c, u.out_vr, u.n_out, u.rf_ptr)
+                if isinstance(st, int) and st > 1:
+                    raise _Fail(u, "fmi2GetReal", _STATUS[st] if st < 6 else str(st), t)
+        else:
+            g = self.G[0]
+        g.take(self.rec_cols, out=row)
         self.rec_t[self.rows] = t
         self.rows += 1
         # The sum is non-finite iff an entry is (NaN, inf), short of finite

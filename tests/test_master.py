@@ -104,6 +104,32 @@ def test_jacobi_is_stable_at_the_default_step(fmu_paths, reference_10s):
         np.max(np.abs(held[TORQUE])) < 10 * np.max(np.abs(ref[TORQUE][:n])))
 
 
+@pytest.mark.parametrize("algorithm, bound, stale_min", [
+    ("gauss-seidel", 0.005, 0.03),   # measured 0.28 % consistent, 5.1 % as read
+    ("jacobi", 0.10, 0.40),          # measured 7.1 % consistent, 61 % as read
+])
+def test_recorded_feedthrough_outputs_are_consistent(fmu_paths, algorithm, bound, stale_min):
+    """The Suspension's tie-rod forces depend directly on the tire forces
+    and the rack force, which are only known at t_n+1 after the Suspension
+    stepped: recorded as read after its doStep they lag; the master reads
+    them again at the recording point with the newest inputs.  The
+    dynamics are untouched (the torque is bit-identical either way)."""
+    tie = "suspension.tie_rod_force_left"
+    _, ref = monolithic.simulate(None, CASE, stop_time=2.0, step=1e-3, outputs=[TORQUE, tie])
+    system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, 2.0, 1e-3))
+    runs = {}
+    for consistent in (True, False):
+        m = Master(system, algorithm=algorithm, outputs=[TORQUE, tie],
+                   consistent_outputs=consistent)
+        assert ("suspension" in m.info["consistent_outputs"]) is consistent
+        runs[consistent] = m.run()
+    e_new = rel_rms(runs[True][tie], ref[tie])
+    e_old = rel_rms(runs[False][tie], ref[tie])
+    print(f"{algorithm}: tie-rod force {100 * e_new:.2f} % consistent, {100 * e_old:.2f} % as read")
+    assert e_new <= bound and e_old >= stale_min
+    np.testing.assert_array_equal(runs[True][TORQUE], runs[False][TORQUE])
+
+
 def test_default_scheme_converges_second_order(fmu_paths):
     """Reduced convergence check (the full table is the benchmark script):
     2 s at 1 and 0.5 ms."""
@@ -147,13 +173,15 @@ def test_gauss_seidel_order_from_feedthrough(fmu_paths):
 
 def test_jacobi_equals_hand_written_loop(fmu_paths):
     """algorithm='jacobi', extrapolation='none' is libcosim's scheme:
-    compared with a plain loop over fmpy sessions (short run: Jacobi is
-    unstable on this system at practical steps, see the accuracy table)."""
+    compared with a plain loop over fmpy sessions (a short run: the plain
+    loop goes through fmpy's checked wrappers, one variable at a time)."""
     h, N = 1e-3, 40
     system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, N * h, h))
     outs = [TORQUE, XL, "tire_left.Fx", "suspension.rack_y"]
-    res = Master(system, algorithm="jacobi", extrapolation="none", outputs=outs).run()
-    assert res.complete
+    res = Master(system, algorithm="jacobi", extrapolation="none", outputs=outs,
+                 consistent_outputs=False).run()
+    consistent = Master(system, algorithm="jacobi", extrapolation="none", outputs=outs).run()
+    assert res.complete and consistent.complete
 
     sessions = {}
     for c in system.components:
@@ -175,16 +203,24 @@ def test_jacobi_equals_hand_written_loop(fmu_paths):
 
         exchange()
         rows = [sample()]
+        after = [rows[0]]
         for n in range(N):
             for s in sessions.values():
                 s.fmu.doStep(n * h, h)
             rows.append(sample())
             exchange()
+            after.append(sample())
     finally:
         for s in sessions.values():
             s.close()
-    # The master records outputs read after doStep, before the exchange.
+    # consistent_outputs=False: outputs as read after doStep, before the
+    # exchange (libcosim's observer).  Default: the direct-feedthrough
+    # tire force as read after the exchange (its inputs are state outputs
+    # of the Suspension and the Road, so one exchange makes it consistent).
     np.testing.assert_allclose(res.data, np.array(rows), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(consistent.data, np.array(after), rtol=1e-12, atol=1e-12)
+    fx = outs.index("tire_left.Fx")
+    assert np.max(np.abs(np.array(after)[:, fx] - np.array(rows)[:, fx])) > 1.0  # [N]
 
 
 def test_failure_at_initialization(fmu_paths, tmp_path):
