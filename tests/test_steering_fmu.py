@@ -297,13 +297,69 @@ def test_input_derivatives_apply_to_one_step(fmu):
         s.close()
 
 
-def test_input_derivative_of_order_zero_is_an_error(fmu):
+def _one_step(fmu, before_step=None):
+    """Outputs after one 1 ms step from rack_y = 1 mm, rack_vy = 0.02 m/s;
+    ``before_step(session)`` runs after the inputs are set."""
     s = Session(fmu).init()
     try:
+        s.set({"rack_y": 1e-3, "rack_vy": 0.02})
+        if before_step:
+            before_step(s)
+        s.fmu.doStep(0.0, 1e-3)
+        return s.get(OUT)
+    finally:
+        s.close()
+
+
+def _derivatives(s, a=5.0, j=300.0):
+    vr = s.vr["rack_vy"]
+    s.fmu.setRealInputDerivatives([vr, vr], [1, 2], [a, j])
+
+
+def test_input_derivative_of_order_zero_is_an_error_and_keeps_nothing(fmu):
+    """Order 0 is fmi2Error and the whole call is refused: the valid order-1
+    entry of the same call is not used by the next step either."""
+    def bad(s):
+        vr = s.vr["rack_vy"]
         with pytest.raises(FMICallException) as exc:
-            s.fmu.setRealInputDerivatives([s.vr["rack_vy"]], [0], [1.0])
+            s.fmu.setRealInputDerivatives([vr, vr], [1, 0], [5.0, 1.0])
         assert exc.value.status == fmi2Error
-        s.fmu.doStep(0.0, 1e-3)  # still usable
+
+    assert _one_step(fmu, bad) == _one_step(fmu)            # still usable, nothing kept
+    assert _one_step(fmu, lambda s: s.fmu.setRealInputDerivatives(
+        [s.vr["rack_vy"]], [1], [5.0])) != _one_step(fmu)   # the entry alone acts
+
+
+def test_reset_and_state_restore_forget_pending_derivatives(fmu):
+    """Derivatives set and not yet used by a step are forgotten by fmi2Reset
+    and fmi2SetFMUstate (they are not part of the FMU state): after a
+    restore the retried step is the plain one unless the master sends them
+    again, and then it equals the original step."""
+    plain, with_ders = _one_step(fmu), _one_step(fmu, _derivatives)
+    assert plain != with_ders
+    s = Session(fmu).init()
+    try:
+        _derivatives(s)
+        s.fmu.reset()
+        s.init()
+        s.set({"rack_y": 1e-3, "rack_vy": 0.02})
+        s.fmu.doStep(0.0, 1e-3)
+        assert s.get(OUT) == plain
+    finally:
+        s.close()
+    s = Session(fmu).init()
+    try:
+        s.set({"rack_y": 1e-3, "rack_vy": 0.02})
+        state = s.fmu.getFMUstate()
+        _derivatives(s)
+        s.fmu.setFMUstate(state)
+        s.fmu.doStep(0.0, 1e-3)
+        assert s.get(OUT) == plain                  # restored: pending ones dropped
+        s.fmu.setFMUstate(state)
+        _derivatives(s)
+        s.fmu.doStep(0.0, 1e-3)
+        assert s.get(OUT) == with_ders              # sent again: the original step
+        s.fmu.freeFMUstate(state)
     finally:
         s.close()
 

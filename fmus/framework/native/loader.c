@@ -473,7 +473,11 @@ static int uri_to_path(const char *uri, char *out, size_t len) {
  * shimmy_fmu_input_derivative() (ctypes, same thread, like the error
  * channel).  They apply to that one step: the loader forgets them when
  * fmi2DoStep returns, so a master that stops sending them gets the plain
- * (zero-derivative) behaviour again, never stale values. */
+ * (zero-derivative) behaviour again.  A call is all or nothing (an order
+ * below 1 or a full table: fmi2Error, nothing kept), and fmi2Reset,
+ * fmi2SetFMUstate and fmi2Instantiate forget derivatives not yet used: a
+ * master that restores a state to retry a step sets them again, as it sets
+ * the inputs again.  They are not part of the FMU state. */
 #define SHIMMY_MAX_DERIVATIVES 64
 
 typedef struct DerTable {
@@ -509,11 +513,23 @@ static void der_free(fmi2Component c) {
     for (DerTable **p = &g_ders; *p; p = &(*p)->next) {
         if ((*p)->c == c) {
             DerTable *t = *p;
-            *p = t->next;
+            /* atomic: fmi2DoStep peeks at g_ders without the lock */
+            __atomic_store_n(p, t->next, __ATOMIC_RELEASE);
             free(t);
             break;
         }
     }
+    pthread_mutex_unlock(&g_lock);
+}
+
+/* Forget the derivatives set for c and not yet used by a step: at
+ * fmi2Instantiate (a reused pointer), fmi2Reset and fmi2SetFMUstate (the
+ * step they were meant for is not the one that comes next; a master that
+ * restores a state sets them again, as it sets the inputs again). */
+static void der_clear(fmi2Component c) {
+    pthread_mutex_lock(&g_lock);
+    for (DerTable *t = g_ders; t; t = t->next)
+        if (t->c == c) t->n = 0;
     pthread_mutex_unlock(&g_lock);
 }
 
@@ -557,7 +573,10 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         snprintf(uri, sizeof uri, "file://%s", res);
         loc = uri;
     }
-    return F.Instantiate(instanceName, fmuType, fmuGUID, loc, functions, visible, loggingOn);
+    fmi2Component c = F.Instantiate(instanceName, fmuType, fmuGUID, loc, functions, visible,
+                                    loggingOn);
+    if (c) der_clear(c);
+    return c;
 }
 
 FMI2_Export void fmi2FreeInstance(fmi2Component c) {
@@ -591,8 +610,8 @@ __attribute__((visibility("default"))) void shimmy_fmu_report_error(void)
     g_error_reported = 1;
 }
 
-#define FWD(name, params, args) \
-    FMI2_Export fmi2Status fmi2##name params { \
+#define FWD_BODY(name, args) \
+    { \
         fmi2Status st; \
         if (!ready() || !F.name) return fmi2Error; \
         g_error_reported = 0; \
@@ -601,6 +620,9 @@ __attribute__((visibility("default"))) void shimmy_fmu_report_error(void)
         g_error_reported = 0; \
         return st; \
     }
+#define FWD(name, params, args) FMI2_Export fmi2Status fmi2##name params FWD_BODY(name, args)
+/* the forwarding part of a function that does more first */
+#define FWD_AS(fname, name, params, args) static fmi2Status fname params FWD_BODY(name, args)
 
 FWD(SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]),
     (c, on, n, cat))
@@ -609,7 +631,11 @@ FWD(SetupExperiment, (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Rea
 FWD(EnterInitializationMode, (fmi2Component c), (c))
 FWD(ExitInitializationMode, (fmi2Component c), (c))
 FWD(Terminate, (fmi2Component c), (c))
-FWD(Reset, (fmi2Component c), (c))
+FWD_AS(fwd_reset, Reset, (fmi2Component c), (c))
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c) {
+    if (ready() && c) der_clear(c);
+    return fwd_reset(c);
+}
 FWD(GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]),
     (c, vr, n, v))
 FWD(GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]),
@@ -627,7 +653,11 @@ FWD(SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
 FWD(SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
                 const fmi2String v[]), (c, vr, n, v))
 FWD(GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FWD(SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
+FWD_AS(fwd_set_state, SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
+FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
+    if (ready() && c) der_clear(c);
+    return fwd_set_state(c, s);
+}
 FWD(FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
 FWD(SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))
 FWD(SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n),
@@ -645,20 +675,27 @@ FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2Va
     if (!ready() || !c) return fmi2Error;
     if (n == 0) return fmi2OK;
     if (!vr || !order || !value) return fmi2Error;
+    for (size_t i = 0; i < n; i++)
+        if (order[i] < 1) return fmi2Error; /* order 0 is the value: fmi2SetReal */
     DerTable *t = der_table(c, 1);
     if (!t) return fmi2Error;
+    /* all or nothing: apply to a copy, commit if every entry fits */
+    DerTable w = *t;
     for (size_t i = 0; i < n; i++) {
-        if (order[i] < 1) return fmi2Error; /* order 0 is the value: fmi2SetReal */
         size_t j = 0;
-        while (j < t->n && !(t->vr[j] == vr[i] && t->order[j] == order[i])) j++;
-        if (j == t->n) {
-            if (t->n == SHIMMY_MAX_DERIVATIVES) return fmi2Error;
-            t->n++;
-            t->vr[j] = vr[i];
-            t->order[j] = order[i];
+        while (j < w.n && !(w.vr[j] == vr[i] && w.order[j] == order[i])) j++;
+        if (j == w.n) {
+            if (w.n == SHIMMY_MAX_DERIVATIVES) return fmi2Error;
+            w.n++;
+            w.vr[j] = vr[i];
+            w.order[j] = order[i];
         }
-        t->value[j] = value[i];
+        w.value[j] = value[i];
     }
+    memcpy(t->vr, w.vr, sizeof w.vr);
+    memcpy(t->order, w.order, sizeof w.order);
+    memcpy(t->value, w.value, sizeof w.value);
+    t->n = w.n;
     return fmi2OK;
 }
 
