@@ -137,8 +137,9 @@ feedthrough is consistent with the inputs at the recording time
 sources had stepped (Jacobi; in Gauss-Seidel the Suspension, whose tie-rod
 forces depend on the tire and rack forces that come later in the order)
 gets the newest samples as inputs at the recording point and is read again,
-in the order of the direct outputs' graph; record only, the dynamics are
-untouched.  Measured (default scheme, 1 ms, 2 s): tie-rod force 0.28 %
+in the order of the direct outputs' graph (within an algebraic loop only
+approximately: its members are read against each other's values as read);
+record only, the dynamics are untouched.  Measured (default scheme, 1 ms, 2 s): tie-rod force 0.28 %
 against the monolithic run instead of 5.1 % as read after doStep (Jacobi:
 7.1 % instead of 61 %), for two more FMI calls per recorded step (about
 +20 % wall time on ``shimmy run``, which records the tie-rod forces).
@@ -824,7 +825,10 @@ class Master:
             u = self.by_name[name]
             if not (consistent_outputs and direct[u.name]):
                 continue
-            as_read = u.post_set and all(pos[s] < pos[u.name] for s, _ in u.in_src)
+            # single rate only: with step ratios its post-step set happened at
+            # the start of its macro step, before its sources' newest samples
+            as_read = (u.post_set and self.lcm == 1
+                       and all(pos[s] < pos[u.name] for s, _ in u.in_src))
             if as_read and not any(src_var in changed for src_var in u.in_src):
                 continue
             changed |= {(u.name, o) for o in direct[u.name]}
@@ -882,8 +886,9 @@ class Master:
             log = list(f.unit.log) if f.unit is not None else []
             msg = f.message or _pick_message(log)
             if f.unit is not None and f.unit.n_in and f.function.startswith("fmi2SetReal"):
+                sent = f.unit.rf_u if f.function.endswith("(recording)") else f.unit.u
                 bad = [f"{name} = {x!r} from {src}.{var}" for name, x, (src, var)
-                       in zip(f.unit.in_names, f.unit.u.tolist(), f.unit.in_src)
+                       in zip(f.unit.in_names, sent.tolist(), f.unit.in_src)
                        if not math.isfinite(x)]
                 if bad:
                     msg += f" (non-finite coupling input {', '.join(bad[:3])})"
@@ -1028,25 +1033,33 @@ class Master:
                 g.take(u.src_cols, out=u.rf_u)
                 st = u.set_real(u.c, u.in_vr, u.n_in, u.rf_uptr)
                 if isinstance(st, int) and st > 1:
-                    raise _Fail(u, "fmi2SetReal", _STATUS[st] if st < 6 else str(st), t)
+                    raise _Fail(u, "fmi2SetReal (recording)",
+                                _STATUS[st] if st < 6 else str(st), t)
                 st = u.get_real(u.c, u.out_vr, u.n_out, u.rf_ptr)
                 if isinstance(st, int) and st > 1:
-                    raise _Fail(u, "fmi2GetReal", _STATUS[st] if st < 6 else str(st), t)
+                    raise _Fail(u, "fmi2GetReal (recording)",
+                                _STATUS[st] if st < 6 else str(st), t)
+                if u.skip_pre:
+                    # it steps next with the inputs it holds: give it back
+                    # the post-step values the loop would have left there
+                    st = u.set_real(u.c, u.in_vr, u.n_in, u.u_ptr)
+                    if isinstance(st, int) and st > 1:
+                        raise _Fail(u, "fmi2SetReal", _STATUS[st] if st < 6 else str(st), t)
         else:
             g = self.G[0]
         g.take(self.rec_cols, out=row)
         self.rec_t[self.rows] = t
         self.rows += 1
-        # The sum is non-finite iff an entry is (NaN, inf), short of finite
-        # entries near 1e308; row . row would be cheaper but overflows (and
-        # warns) already from 1e154, which a diverging run passes on its way.
+        # The sum is non-finite if an entry is (NaN, inf), or if finite
+        # entries near 1e308 overflow it: the entries decide then.  row . row
+        # would be cheaper but overflows (and warns) already from 1e154.
         if not math.isfinite(float(np.add.reduce(row))):
             bad = [c for c, x in zip(self.columns, row.tolist()) if not math.isfinite(x)]
-            name = bad[0] if bad else "?"
-            inst = name.split(".", 1)[0]
-            raise _Fail(self.by_name.get(inst), "fmi2GetReal", "error", t,
-                        f"output {name} is not finite ({row[self.columns.index(name)]!r})"
-                        if bad else "non-finite output")
+            if bad:
+                name = bad[0]
+                raise _Fail(self.by_name.get(name.split(".", 1)[0]), "fmi2GetReal", "error", t,
+                            f"output {name} is not finite "
+                            f"({row[self.columns.index(name)]!r})")
 
     def _coefficients(self, u, t, hj):
         """Fill the sample weights ``u.W`` (and ``u.Wd`` of the derivatives)

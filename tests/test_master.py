@@ -130,6 +130,47 @@ def test_recorded_feedthrough_outputs_are_consistent(fmu_paths, algorithm, bound
     np.testing.assert_array_equal(runs[True][TORQUE], runs[False][TORQUE])
 
 
+def test_consistent_recording_never_changes_the_dynamics(fmu_paths):
+    """The re-read at recording points leaves every FMU with the inputs the
+    loop would have left it: also a Gauss-Seidel unit that steps with the
+    inputs of its post-step set (skip_pre: theta 0, as with input
+    derivatives) and is refreshed because a refreshed direct output feeds it
+    (here: the steering fed by a tire's Mz, with the suspension moved
+    between the tires); and with step ratios a unit whose post-step set came
+    before its sources' newest samples is refreshed too."""
+    base = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, 0.3, 1e-3))
+    comps = list(base.components)
+    tl = base.component("tire_left")
+    comps.append(Component("sink", tl.source, dict(tl.parameters)))
+    cons = [c for c in base.connections if "steering" not in (c.start, c.end)]
+    cons += [Connection("tire_left", "Mz", "steering", "rack_vy"),
+             Connection("steering", "F_rack", "sink", "Fx_ext")]
+    system = System(base.name, comps, cons, base.experiment)
+    order = ["road", "tire_left", "suspension", "tire_right", "steering", "sink"]
+    runs = {}
+    for consistent in (True, False):
+        m = Master(system, outputs=[TORQUE, "tire_left.Mz", "sink.Fx"], order=order,
+                   consistent_outputs=consistent)
+        if consistent:
+            assert m.by_name["steering"].skip_pre
+            assert {"tire_left", "steering"} <= set(m.info["consistent_outputs"])
+        runs[consistent] = m.run()
+    np.testing.assert_array_equal(runs[True][TORQUE], runs[False][TORQUE])
+    assert np.max(np.abs(runs[True]["sink.Fx"] - runs[False]["sink.Fx"])) > 0
+
+    multirate = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, 0.3, 1e-3))
+    for name in ("tire_left", "tire_right"):
+        multirate.component(name).step_ratio = 2
+    runs = {}
+    for consistent in (True, False):
+        m = Master(multirate, outputs=[TORQUE, "tire_left.Fx"], consistent_outputs=consistent)
+        if consistent:
+            assert "tire_left" in m.info["consistent_outputs"]
+        runs[consistent] = m.run()
+    np.testing.assert_array_equal(runs[True][TORQUE], runs[False][TORQUE])
+    assert np.max(np.abs(runs[True]["tire_left.Fx"] - runs[False]["tire_left.Fx"])) > 0
+
+
 def test_default_scheme_converges_second_order(fmu_paths):
     """Reduced convergence check (the full table is the benchmark script):
     2 s at 1 and 0.5 ms."""

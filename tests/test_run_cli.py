@@ -74,8 +74,8 @@ def test_monolithic_has_same_columns(short_runs):
 def test_no_input_derivatives_flag(short_runs, fmu_dir, cli_env, tmp_path):
     """--no-input-derivatives holds the Steering's inputs instead: the summary
     says which FMUs got derivatives, and the held run is measurably further
-    from the monolithic one (tangent-line rack; at 0.5 s the figures differ
-    but stay within the same few percent as the default run)."""
+    from the monolithic one in its steering-torque RMS (tangent-line rack),
+    within the few percent of a 0.5 s run."""
     _, p, q = short_runs
     held = shimmy(cli_env, "--fmu-dir", str(fmu_dir), "--stop-time", "0.5", "--json",
                   "--no-plots", "--no-input-derivatives", "--out", str(tmp_path))
@@ -88,7 +88,8 @@ def test_no_input_derivatives_flag(short_runs, fmu_dir, cli_env, tmp_path):
     tm = json.loads(q.stdout)["metrics"]["steering_torque_rms_Nm"]
     ta = s["metrics"]["steering_torque_rms_Nm"]
     tb = sh["metrics"]["steering_torque_rms_Nm"]
-    assert ta != tb and abs(tb - tm) / tm < 0.05
+    assert abs(tb - tm) / tm < 0.05
+    assert abs(ta - tm) < abs(tb - tm)  # the held run is the one further off
 
 
 def test_human_summary(fmu_dir, cli_env, tmp_path):
