@@ -689,3 +689,16 @@ def test_readme_table_up_to_date():
     from fmus.framework.docs import render
     text = (STEERING_DIR / "README.md").read_text()
     assert render(text, VARIABLES) == text
+
+
+def test_without_native_loader_no_interpolation_is_declared(fmu, tmp_path):
+    """A plain pythonfmu binary has no fmi2SetRealInputDerivatives of ours:
+    the FMU then does not declare canInterpolateInputs (a master holds its
+    inputs) and steps as the tangent line, like the loader build without
+    derivatives."""
+    import fmpy
+
+    from fmus.framework.build import build_fmu
+    path = build_fmu("Steering", tmp_path, native_loader=False)
+    assert not fmpy.read_model_description(str(path)).coSimulation.canInterpolateInputs
+    assert _one_step(path) == pytest.approx(_one_step(fmu), rel=1e-12)
