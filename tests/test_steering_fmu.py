@@ -330,6 +330,25 @@ def test_input_derivative_of_order_zero_is_an_error_and_keeps_nothing(fmu):
         [s.vr["rack_vy"]], [1], [5.0])) != _one_step(fmu)   # the entry alone acts
 
 
+def test_full_derivative_table_keeps_nothing_of_the_refused_call(fmu):
+    """64 entries fit; a call that would need a 65th is refused whole: its
+    rack_vy derivative (the only entry the Steering reads) is not used."""
+    def fill_then_overflow(s):
+        vy, y = s.vr["rack_vy"], s.vr["rack_y"]
+        s.fmu.setRealInputDerivatives([y] * 63, list(range(1, 64)), [1.0] * 63)  # ignored
+        with pytest.raises(FMICallException) as exc:
+            s.fmu.setRealInputDerivatives([vy, vy], [1, 2], [5.0, 300.0])
+        assert exc.value.status == fmi2Error
+
+    def fill_then_fit(s):
+        vy, y = s.vr["rack_vy"], s.vr["rack_y"]
+        s.fmu.setRealInputDerivatives([y] * 63, list(range(1, 64)), [1.0] * 63)
+        s.fmu.setRealInputDerivatives([vy], [1], [5.0])       # the 64th fits and acts
+
+    assert _one_step(fmu, fill_then_overflow) == _one_step(fmu)
+    assert _one_step(fmu, fill_then_fit) != _one_step(fmu)
+
+
 def test_reset_and_state_restore_forget_pending_derivatives(fmu):
     """Derivatives set and not yet used by a step are forgotten by fmi2Reset
     and fmi2SetFMUstate (they are not part of the FMU state): after a
@@ -694,11 +713,51 @@ def test_readme_table_up_to_date():
 def test_without_native_loader_no_interpolation_is_declared(fmu, tmp_path):
     """A plain pythonfmu binary has no fmi2SetRealInputDerivatives of ours:
     the FMU then does not declare canInterpolateInputs (a master holds its
-    inputs) and steps as the tangent line, like the loader build without
-    derivatives."""
+    inputs), refuses derivatives with fmi2Error and steps as the tangent
+    line, like the loader build without derivatives."""
     import fmpy
 
     from fmus.framework.build import build_fmu
     path = build_fmu("Steering", tmp_path, native_loader=False)
     assert not fmpy.read_model_description(str(path)).coSimulation.canInterpolateInputs
-    assert _one_step(path) == pytest.approx(_one_step(fmu), rel=1e-12)
+
+    def refused(s):
+        with pytest.raises(FMICallException) as exc:
+            _derivatives(s)
+        assert exc.value.status == fmi2Error     # pythonfmu's own: not supported
+
+    assert _one_step(path, refused) == pytest.approx(_one_step(fmu), rel=1e-12)
+    assert _one_step(fmu, _derivatives) != _one_step(fmu)   # the loader build uses them
+
+
+NULL_CALLS = """
+import ctypes, sys
+sys.path.insert(0, {tests!r})
+from fmu_helpers import Session
+s = Session({fmu!r}).init()          # the loader is up and Python runs
+lib = s.fmu.dll
+for name, args in (("fmi2Reset", (None,)), ("fmi2Terminate", (None,)),
+                   ("fmi2SetFMUstate", (None, None)), ("fmi2GetReal", (None, None, 0, None)),
+                   ("fmi2DoStep", (None, ctypes.c_double(0.0), ctypes.c_double(1e-3), 1)),
+                   ("fmi2SetRealInputDerivatives", (None, None, 0, None, None))):
+    f = getattr(lib, name)
+    f.restype = ctypes.c_int
+    print(name, f(*args), flush=True)
+s.close()
+"""
+
+
+def test_null_component_is_an_error_not_a_crash(fmu):
+    """A host that passes a NULL component gets fmi2Error from the loader
+    instead of a crash inside pythonfmu (run in a child process: a crash
+    must fail this test, not the test session)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = NULL_CALLS.format(tests=str(Path(__file__).parent), fmu=str(fmu))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, f"crashed ({p.returncode}): {p.stderr[-2000:]}"
+    results = dict(line.split() for line in p.stdout.splitlines())
+    assert len(results) == 6 and set(results.values()) == {str(fmi2Error)}, results

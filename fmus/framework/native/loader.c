@@ -613,7 +613,7 @@ __attribute__((visibility("default"))) void shimmy_fmu_report_error(void)
 #define FWD_BODY(name, args) \
     { \
         fmi2Status st; \
-        if (!ready() || !F.name) return fmi2Error; \
+        if (!ready() || !F.name || !c) return fmi2Error; \
         g_error_reported = 0; \
         st = F.name args; \
         if (g_error_reported && st < fmi2Error) st = fmi2Error; \
@@ -634,7 +634,7 @@ FWD(Terminate, (fmi2Component c), (c))
 FWD_AS(fwd_reset, Reset, (fmi2Component c), (c))
 FMI2_Export fmi2Status fmi2Reset(fmi2Component c) {
     if (ready() && c) der_clear(c);
-    return fwd_reset(c);
+    return fwd_reset(c); /* fmi2Error for a NULL component, like every forward */
 }
 FWD(GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]),
     (c, vr, n, v))
@@ -679,8 +679,13 @@ FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2Va
         if (order[i] < 1) return fmi2Error; /* order 0 is the value: fmi2SetReal */
     DerTable *t = der_table(c, 1);
     if (!t) return fmi2Error;
-    /* all or nothing: apply to a copy, commit if every entry fits */
-    DerTable w = *t;
+    /* all or nothing: apply to a copy of the entries (not of the list link,
+     * which der_free of another instance may store), commit if all fit */
+    DerTable w;
+    w.n = t->n;
+    memcpy(w.vr, t->vr, sizeof w.vr);
+    memcpy(w.order, t->order, sizeof w.order);
+    memcpy(w.value, t->value, sizeof w.value);
     for (size_t i = 0; i < n; i++) {
         size_t j = 0;
         while (j < w.n && !(w.vr[j] == vr[i] && w.order[j] == order[i])) j++;
@@ -702,7 +707,7 @@ FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2Va
 FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
                                   fmi2Boolean noSetPrior) {
     fmi2Status st;
-    if (!ready() || !F.DoStep) return fmi2Error;
+    if (!ready() || !F.DoStep || !c) return fmi2Error;
     DerTable *d = __atomic_load_n(&g_ders, __ATOMIC_ACQUIRE) ? der_table(c, 0) : NULL;
     g_error_reported = 0;
     g_step_ders = d;
