@@ -173,6 +173,9 @@ def test_bad_input_is_an_error_naming_the_variable(fmu, name, value, words):
 @pytest.mark.parametrize("name,value,words", [
     ("spring.rate_N_per_m", -5.0, ["spring.rate_N_per_m", "-5", "allowed"]),
     ("parts.wheel.mass_kg", 0.0, ["parts.wheel.mass_kg", "allowed"]),
+    # the column force without the steering's Jacobian would drop the shaft
+    ("rack_coupling_column_force", True, ["rack_coupling_column_force",
+                                          "rack_coupling_stiffness", "both are 0"]),
 ])
 def test_bad_parameter_is_an_error_naming_the_variable(fmu, name, value, words):
     s = Session(fmu)

@@ -152,6 +152,11 @@ class Suspension(TableSlave):
         self._k = params["rack_coupling_stiffness"]
         self._c = params["rack_coupling_damping"]
         self._column = bool(params["rack_coupling_column_force"])
+        if self._column and self._k == 0.0 and self._c == 0.0:
+            raise FmuInputError(
+                "rack_coupling_column_force = true needs the connected steering's rack-force "
+                "Jacobian rack_coupling_stiffness / rack_coupling_damping (both are 0): the "
+                "rack force would lose its rack-position part")
         self._ir = self.ss.inputs.index("F_rack")
         self._cy = self.ss.C[self.ss.outputs.index("rack_y")]
         self._cv = self.ss.C[self.ss.outputs.index("rack_vy")]
