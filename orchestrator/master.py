@@ -138,11 +138,16 @@ sources had stepped (Jacobi; in Gauss-Seidel the Suspension, whose tie-rod
 forces depend on the tire and rack forces that come later in the order)
 gets the newest samples as inputs at the recording point and is read again,
 in the order of the direct outputs' graph (within an algebraic loop only
-approximately: its members are read against each other's values as read);
-record only, the dynamics are untouched.  Measured (default scheme, 1 ms, 2 s): tie-rod force 0.28 %
-against the monolithic run instead of 5.1 % as read after doStep (Jacobi:
-7.1 % instead of 61 %), for two more FMI calls per recorded step (about
-+20 % wall time on ``shimmy run``, which records the tie-rod forces).
+approximately: its members are read against each other's values as read),
+and only where a recorded output needs it.  Record only: the dynamics are
+untouched for FMUs whose fmi2SetReal and fmi2GetReal have no side effects
+(ours; an FMU that iterates events or warm-starts a solver on a get may
+differ).  ``consistent_outputs=False`` records the values as read after
+doStep, as libcosim's observers do.  Measured (default scheme, 1 ms, 2 s):
+tie-rod force 0.28 % against the monolithic run instead of 5.1 % (Jacobi:
+7.1 % instead of 61 %), for two more FMI calls per refreshed FMU and
+recorded step (the default system: the Suspension only; about +20 % wall
+time on ``shimmy run``, which records the tie-rod forces).
 :meth:`Result.write` writes the CSV in the
 FMI cross-check form (first column ``"time"``, then ``"instance.variable"``)
 and ``summary.json``, both atomically (temporary file + ``os.replace``).
@@ -801,42 +806,59 @@ class Master:
         # output needs it).  At a recording point such an FMU gets the newest
         # samples as inputs and its outputs are read again, into a copy of
         # the exchange row: record only, the dynamics are not touched (the
-        # next step sets its own inputs before doStep).  FMUs go in the order
-        # of the graph of direct outputs, so a refreshed output is read after
-        # the refreshed outputs it depends on.
+        # next step sets its own inputs before doStep; a skip_pre unit, which
+        # does not, gets its post-step inputs back in _record).  Only what a
+        # recorded direct output needs, in the order of the graph of direct
+        # outputs, so a refreshed output is read after those it depends on.
         self.refresh = []
         self.G_rec = np.zeros(max(self.nG, 1))
         direct = {}  # unit -> its gathered outputs that depend on a connected input
         for u in self.units:
             connected = set(u.in_names)
             direct[u.name] = {o for o in u.out_names
-                              if deps[u.name].get(o, set()) is None
-                              or deps[u.name].get(o, set()) & connected}
-        edges = []
-        for u in self.units:
-            for name, (src, var) in zip(u.in_names, u.in_src):
-                if var in direct[src] and any(
-                        deps[u.name].get(o, set()) is None or name in deps[u.name].get(o, set())
-                        for o in direct[u.name]):
-                    edges.append((src, u.name))
+                              if u.n_in and (deps[u.name].get(o, set()) is None
+                                             or deps[u.name].get(o, set()) & connected)}
+
+        def direct_sources(u, o):
+            """(source, var) of the connected inputs output o of u depends on."""
+            d = deps[u.name].get(o, set())
+            return [sv for name, sv in zip(u.in_names, u.in_src) if d is None or name in d]
+
+        # the direct outputs a recorded direct output depends on, transitively
+        needed = {(inst, var) for inst, var in (c.split(".", 1) for c in record)
+                  if var in direct[inst]}
+        todo = list(needed)
+        while todo:
+            inst, var = todo.pop()
+            for src, v in direct_sources(self.by_name[inst], var):
+                if v in direct[src] and (src, v) not in needed:
+                    needed.add((src, v))
+                    todo.append((src, v))
+        edges = sorted({(src, inst) for inst, var in needed
+                        for src, v in direct_sources(self.by_name[inst], var)
+                        if (src, v) in needed})
         refresh_order, _ = gauss_seidel_order([u.name for u in self.units], edges)
         changed = set()
         for name in refresh_order:
             u = self.by_name[name]
-            if not (consistent_outputs and direct[u.name]):
+            mine = {var for inst, var in needed if inst == name}
+            if not (consistent_outputs and mine):
                 continue
-            # single rate only: with step ratios its post-step set happened at
-            # the start of its macro step, before its sources' newest samples
-            as_read = (u.post_set and self.lcm == 1
-                       and all(pos[s] < pos[u.name] for s, _ in u.in_src))
-            if as_read and not any(src_var in changed for src_var in u.in_src):
+            # read at t_n+1 with every input newest: a post-step set after all
+            # its sources stepped, at a single rate (with step ratios the set
+            # came at the start of its macro step)
+            as_read = (u.post_set and u.ratio == 1
+                       and all(pos[s] < pos[name] and self.by_name[s].ratio == 1
+                               for s, _ in u.in_src))
+            if as_read and not any(sv in changed for o in mine
+                                   for sv in direct_sources(u, o)):
                 continue
-            changed |= {(u.name, o) for o in direct[u.name]}
+            changed |= {(name, o) for o in direct[name]}
             dptr_ = ctypes.POINTER(ctypes.c_double)
             u.rf_ptr = self.G_rec[u.col0:u.col0 + u.n_out].ctypes.data_as(dptr_)
             u.rf_u = np.zeros(u.n_in)
             u.rf_uptr = u.rf_u.ctypes.data_as(dptr_)
-            u.rf_names = sorted(direct[u.name])
+            u.rf_names = sorted(mine)
             self.refresh.append(u)
 
         # -- recording

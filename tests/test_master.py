@@ -157,6 +157,10 @@ def test_consistent_recording_never_changes_the_dynamics(fmu_paths):
         runs[consistent] = m.run()
     np.testing.assert_array_equal(runs[True][TORQUE], runs[False][TORQUE])
     assert np.max(np.abs(runs[True]["sink.Fx"] - runs[False]["sink.Fx"])) > 0
+    # nothing is re-read when no recorded output has direct feedthrough
+    m = Master(base, algorithm="jacobi", outputs=[TORQUE, XL])
+    assert m.info["consistent_outputs"] == {}
+    m.close()
 
     multirate = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, 0.3, 1e-3))
     for name in ("tire_left", "tire_right"):
