@@ -35,7 +35,8 @@ def ssp(fmu_paths, tmp_path_factory):
     return write_ssp(s, tmp_path_factory.mktemp("xengine") / "shimmy.ssp")
 
 
-def _libcosim_torque(path):
+def _libcosim(path, columns):
+    """libcosim's values of ``instance.variable`` columns after each step."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -44,14 +45,24 @@ def _libcosim_torque(path):
     ex = CosimExecution.from_ssp_file(str(path))  # step: the SSP's osp annotation
     obs = CosimObserver.create_last_value()
     ex.add_observer(obs)
-    idx = ex.slave_index_from_instance_name("steering")
-    vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}["steering_torque"]
-    out = np.empty(N)
+    where = []
+    for col in columns:
+        inst, var = col.split(".", 1)
+        idx = ex.slave_index_from_instance_name(inst)
+        vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}[var]
+        where.append((idx, vr))
+    out = np.empty((N, len(columns)))
     for k in range(N):
         assert ex.step(1)
-        out[k] = obs.last_real_values(idx, [vr])[0]
+        out[k] = [obs.last_real_values(idx, [vr])[0] for idx, vr in where]
     assert ex.status().current_time == round(N * H * 1e9)
     return out
+
+
+def _deviation(ours, theirs, name):
+    scale = np.max(np.abs(ours))
+    assert scale > 1e-3, name  # a real signal, not two zero runs
+    return np.max(np.abs(theirs - ours)) / scale
 
 
 def test_libcosim_equals_orchestrator_jacobi(ssp, tmp_path):
@@ -60,11 +71,31 @@ def test_libcosim_equals_orchestrator_jacobi(ssp, tmp_path):
                           outputs=["steering.steering_torque"])
     ours = np.asarray(res["steering.steering_torque"])
     assert len(ours) == N + 1 and res.time[-1] == pytest.approx(N * H)
-    theirs = _libcosim_torque(ssp)
+    theirs = _libcosim(ssp, ["steering.steering_torque"])[:, 0]
     ours = ours[1:]  # libcosim's values after each step: t = h, 2h, ..., N h
-    scale = np.max(np.abs(ours))
-    assert scale > 1e-3  # a real signal, not two zero runs
-    assert np.all(np.isfinite(ours)) and scale < 1e3  # and bounded (steering torque [N m])
-    err = np.max(np.abs(theirs - ours)) / scale
+    assert np.all(np.isfinite(ours)) and np.max(np.abs(ours)) < 1e3  # bounded [N m]
+    err = _deviation(ours, theirs, "steering_torque")
     print(f"libcosim vs orchestrator jacobi: max relative deviation {err:.2e}")
     assert err <= 1e-6, f"max relative deviation {err:.2e}"
+
+
+FEEDTHROUGH = ["suspension.tie_rod_force_left", "tire_left.Fx", "steering.F_rack"]
+
+
+def test_libcosim_observer_equals_outputs_as_read(ssp, tmp_path):
+    """Direct-feedthrough outputs too: recorded as read after doStep
+    (consistent_outputs=False) they equal libcosim's observer values; the
+    default re-read at the recording point differs (it is the one
+    consistent with the inputs at that time, see test_master)."""
+    system = read_system(ssp, extract_dir=tmp_path)
+    theirs = _libcosim(ssp, FEEDTHROUGH)
+    for consistent in (False, True):
+        m = master.Master(system, algorithm="jacobi", extrapolation="none",
+                          outputs=FEEDTHROUGH, consistent_outputs=consistent)
+        res = m.run()
+        for i, col in enumerate(FEEDTHROUGH):
+            err = _deviation(res[col][1:], theirs[:, i], col)
+            if consistent:
+                assert err > 1e-3, col
+            else:
+                assert err <= 1e-6, f"{col}: max relative deviation {err:.2e}"
