@@ -357,8 +357,11 @@ def _print_summary(s, res, title):
         print("scheme: monolithic LTI reference (python-control forced_response)")
     else:
         ders = s.get("input_derivatives") or {}
+        # the order only matters sequentially: Jacobi steps every FMU at once
+        order = (f", order {' -> '.join(s.get('order', []))}"
+                 if alg == "gauss-seidel" else "")
         print(f"scheme: {alg}, extrapolation {s.get('extrapolation')}, step "
-              f"{1e3 * s['step']:g} ms, order {' -> '.join(s.get('order', []))}"
+              f"{1e3 * s['step']:g} ms{order}"
               + (", input derivatives to " + ", ".join(
                   f"{k} (order {v})" for k, v in ders.items()) if ders else ""))
     rtf = s.get("real_time_factor")
