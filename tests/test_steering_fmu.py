@@ -38,6 +38,25 @@ def _params(fmu_values=None):
     return SteeringParameters(**{f: v[n] for n, f in PARAMETER_FIELDS.items()})
 
 
+def _rack_jacobian(p):
+    """Closed-form dF_rack/d rack_y [N/m] and dF_rack/d rack_vy [N s/m]."""
+    g = gear_ratio(p)
+    return (-g * g * p.intermediate_shaft,
+            -g * g * p.column_damping - p.rack_damping)
+
+
+def _drive_column(s, steps=30):
+    """Move the rack as a 60 rad/s sinusoid for ``steps`` 1 ms steps (a
+    non-trivial column state); returns the rack_y [m], rack_vy [m/s] set
+    last."""
+    for k in range(steps):
+        t = k * 1e-3
+        y, v = 1e-3 * math.sin(60 * t), 6e-2 * math.cos(60 * t)
+        s.set({"rack_y": y, "rack_vy": v})
+        s.fmu.doStep(t, 1e-3)
+    return y, v
+
+
 @pytest.fixture(scope="module")
 def fmu(fmu_paths):
     return fmu_paths["Steering"]
@@ -163,10 +182,7 @@ def test_held_rack_force_derivatives(fmu):
     over tiny steps (independent of how they are computed)."""
     s = Session(fmu).init()
     try:
-        for k in range(30):  # a non-trivial column state
-            t = k * 1e-3
-            s.set({"rack_y": 1e-3 * math.sin(60 * t), "rack_vy": 6e-2 * math.cos(60 * t)})
-            s.fmu.doStep(t, 1e-3)
+        _drive_column(s)
         s.set({"rack_vy": 0.0})  # rack held at its current position from here
         f0, rate, acc = s.get(["F_rack", "F_rack_rate", "F_rack_accel"])
         d = 1e-5
@@ -185,18 +201,11 @@ def test_column_force_is_the_rack_force_without_its_rack_terms(fmu):
     """F_rack = F_rack_column + k rack_y + c rack_vy with the closed-form
     Jacobian k = -g^2 k_i, c = -g^2 c_c - c_r; F_rack_column moves with the
     column state only (a set of the rack inputs leaves it alone)."""
-    p = _params()
-    g = gear_ratio(p)
-    ky = -g * g * p.intermediate_shaft                          # dF/dy [N/m]
-    kv = -g * g * p.column_damping - p.rack_damping             # dF/dv [N s/m]
+    ky, kv = _rack_jacobian(_params())
     s = Session(fmu).init()
     try:
-        for k in range(30):  # a non-trivial column state
-            t = k * 1e-3
-            s.set({"rack_y": 1e-3 * math.sin(60 * t), "rack_vy": 6e-2 * math.cos(60 * t)})
-            s.fmu.doStep(t, 1e-3)
+        y, v = _drive_column(s)
         f, fc = s.get(["F_rack", "F_rack_column"])
-        y, v = 1e-3 * math.sin(60 * t), 6e-2 * math.cos(60 * t)  # the inputs last set
         assert abs(fc) > 1.0  # the column carries force: not a trivial identity
         assert f == pytest.approx(fc + ky * y + kv * v, rel=1e-9)
         s.set({"rack_y": 2e-3, "rack_vy": -0.1})
@@ -398,10 +407,7 @@ def test_cubic_step_split_invariance():
 
 # ------------------------------------------------------------ (c) feedthrough
 def test_direct_feedthrough_without_step(fmu):
-    p = _params()
-    g = gear_ratio(p)
-    ky = -g * g * p.intermediate_shaft                          # dF/dy [N/m]
-    kv = -g * g * p.column_damping - p.rack_damping             # dF/dv [N s/m]
+    ky, kv = _rack_jacobian(_params())
     s = Session(fmu).init()
     try:
         assert s.get(["F_rack"])[0] == 0.0
