@@ -261,6 +261,13 @@ class _Fail(Exception):
             unit, function, status, t, message
 
 
+def _check(st, u, function, t):
+    """Raise :class:`_Fail` for an FMI status worse than warning (outside
+    the step loop, which tests ``st > 1`` inline)."""
+    if isinstance(st, int) and st > 1:
+        raise _Fail(u, function, _STATUS[st] if st < 6 else str(st), t)
+
+
 @dataclass
 class Result:
     """Recorded outputs of a run.
@@ -499,7 +506,7 @@ class _Unit:
                  "rf_ptr", "rf_u", "rf_uptr", "rf_names",
                  "tmp_d")
 
-    def __init__(self, comp, md, path):
+    def __init__(self, comp, md, path, held_points):
         self.name = comp.name
         self.comp = comp
         self.md = md
@@ -511,6 +518,7 @@ class _Unit:
         self.ratio = int(comp.step_ratio)
         self.interp = False
         self.n_der = 0
+        self.held_points = held_points  # input -> evaluation point (annotations)
 
 
 # ------------------------------------------------------------------ master
@@ -617,8 +625,7 @@ class Master:
             if not (isinstance(comp.step_ratio, (int, np.integer)) and comp.step_ratio >= 1):
                 raise MasterError(f"component {comp.name!r}: step_ratio = "
                                   f"{comp.step_ratio!r}: allowed integer >= 1")
-            unit = _Unit(comp, md, folder)
-            unit.held_points = points
+            unit = _Unit(comp, md, folder, points)
             for pname in comp.parameters:
                 v = unit.vars.get(pname)
                 if v is None or v.causality not in ("parameter", "input",
@@ -714,7 +721,7 @@ class Master:
             u.out_vr = vr_t(*[u.vars[n].valueReference for n in u.out_names])
             u.src_cols = np.array([colof[s] for s in u.in_src], dtype=np.intp)
             # evaluation point of each input: "instance.variable", then the
-            # instance, then the model table, then the default
+            # instance, then the FMU's HeldInput annotation, then the default
             u.interp = bool(input_derivatives and self.degree >= 1 and u.n_in
                             and getattr(u.md.coSimulation, "canInterpolateInputs", False))
             u.theta = []
@@ -854,10 +861,9 @@ class Master:
                                    for sv in direct_sources(u, o)):
                 continue
             changed |= {(name, o) for o in direct[name]}
-            dptr_ = ctypes.POINTER(ctypes.c_double)
-            u.rf_ptr = self.G_rec[u.col0:u.col0 + u.n_out].ctypes.data_as(dptr_)
+            u.rf_ptr = self.G_rec[u.col0:u.col0 + u.n_out].ctypes.data_as(dptr)
             u.rf_u = np.zeros(u.n_in)
-            u.rf_uptr = u.rf_u.ctypes.data_as(dptr_)
+            u.rf_uptr = u.rf_u.ctypes.data_as(dptr)
             u.rf_names = sorted(mine)
             self.refresh.append(u)
 
@@ -994,8 +1000,7 @@ class Master:
         except FMICallException as exc:
             raise _Fail(u, function, _STATUS[exc.status] if exc.status < 6 else "?", t,
                         "") from None
-        if isinstance(st, int) and st > 1:
-            raise _Fail(u, function, _STATUS[st] if st < 6 else str(st), t)
+        _check(st, u, function, t)
         return st
 
     def _set_value(self, u, name, value):
@@ -1042,9 +1047,7 @@ class Master:
 
     def _get(self, u, t):
         if u.n_out:
-            st = u.get_real(u.c, u.out_vr, u.n_out, u.g0_ptr)
-            if isinstance(st, int) and st > 1:
-                raise _Fail(u, "fmi2GetReal", _STATUS[st] if st < 6 else str(st), t)
+            _check(u.get_real(u.c, u.out_vr, u.n_out, u.g0_ptr), u, "fmi2GetReal", t)
 
     def _record(self, t):
         row = self.rec[self.rows]
@@ -1053,20 +1056,14 @@ class Master:
             g[:] = self.G[0]
             for u in self.refresh:
                 g.take(u.src_cols, out=u.rf_u)
-                st = u.set_real(u.c, u.in_vr, u.n_in, u.rf_uptr)
-                if isinstance(st, int) and st > 1:
-                    raise _Fail(u, "fmi2SetReal (recording)",
-                                _STATUS[st] if st < 6 else str(st), t)
-                st = u.get_real(u.c, u.out_vr, u.n_out, u.rf_ptr)
-                if isinstance(st, int) and st > 1:
-                    raise _Fail(u, "fmi2GetReal (recording)",
-                                _STATUS[st] if st < 6 else str(st), t)
+                _check(u.set_real(u.c, u.in_vr, u.n_in, u.rf_uptr), u,
+                       "fmi2SetReal (recording)", t)
+                _check(u.get_real(u.c, u.out_vr, u.n_out, u.rf_ptr), u,
+                       "fmi2GetReal (recording)", t)
                 if u.skip_pre:
                     # it steps next with the inputs it holds: give it back
                     # the post-step values the loop would have left there
-                    st = u.set_real(u.c, u.in_vr, u.n_in, u.u_ptr)
-                    if isinstance(st, int) and st > 1:
-                        raise _Fail(u, "fmi2SetReal", _STATUS[st] if st < 6 else str(st), t)
+                    _check(u.set_real(u.c, u.in_vr, u.n_in, u.u_ptr), u, "fmi2SetReal", t)
         else:
             g = self.G[0]
         g.take(self.rec_cols, out=row)
@@ -1091,10 +1088,8 @@ class Master:
             for k in range(_HIST):
                 u.W[k, rows] = w[k]
             if u.interp:
-                wd = _taylor_weights(s.T[:s.count], t, self.degree, hj)
-                for d in range(self.degree):
-                    for k in range(_HIST):
-                        u.Wd[d, k, rows] = wd[d, k]
+                u.Wd[:, :, rows] = _taylor_weights(s.T[:s.count], t, self.degree,
+                                                   hj)[:, :, None]
 
     @staticmethod
     def _derivatives(u, g):
