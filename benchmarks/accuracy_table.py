@@ -41,12 +41,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from fmus.suspension.fmu import EVALUATION_POINTS as SUSPENSION_HELD  # noqa: E402
 from orchestrator import monolithic  # noqa: E402
 from orchestrator.master import ALGORITHMS, EXTRAPOLATIONS, Master, atomic_write_text  # noqa: E402
 from orchestrator.system import Experiment, case_parameters, shimmy_system  # noqa: E402
 
 OUTPUTS = ["steering.steering_torque", "suspension.x_left"]
-RACK_COUPLING_INPUTS = ("F_rack", "F_rack_rate", "F_rack_accel", "F_rack_column")
+# the Suspension inputs that its HeldInput annotations ask to sample at the
+# step start (its rack coupling): declared once, in the FMU's variable table
+RACK_COUPLING_INPUTS = tuple(SUSPENSION_HELD)
 STEPS = [2e-3, 1e-3, 5e-4, 2.5e-4]
 
 
