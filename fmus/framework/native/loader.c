@@ -474,8 +474,9 @@ static int uri_to_path(const char *uri, char *out, size_t len) {
  * channel).  They apply to that one step: the loader forgets them when
  * fmi2DoStep returns, so a master that stops sending them gets the plain
  * (zero-derivative) behaviour again.  A call is all or nothing (an order
- * below 1 or a full table: fmi2Error, nothing kept), and fmi2Reset,
- * fmi2SetFMUstate and fmi2Instantiate forget derivatives not yet used: a
+ * below 1 or a full table: fmi2Error, nothing kept), fmi2Reset and
+ * fmi2SetFMUstate forget derivatives not yet used (fmi2FreeInstance frees
+ * the table, so a new instance never finds one): a
  * master that restores a state to retry a step sets them again, as it sets
  * the inputs again.  They are not part of the FMU state. */
 #define SHIMMY_MAX_DERIVATIVES 64
@@ -522,10 +523,10 @@ static void der_free(fmi2Component c) {
     pthread_mutex_unlock(&g_lock);
 }
 
-/* Forget the derivatives set for c and not yet used by a step: at
- * fmi2Instantiate (a reused pointer), fmi2Reset and fmi2SetFMUstate (the
- * step they were meant for is not the one that comes next; a master that
- * restores a state sets them again, as it sets the inputs again). */
+/* Forget the derivatives set for c and not yet used by a step: at fmi2Reset
+ * and fmi2SetFMUstate (the step they were meant for is not the one that
+ * comes next; a master that restores a state sets them again, as it sets
+ * the inputs again). */
 static void der_clear(fmi2Component c) {
     pthread_mutex_lock(&g_lock);
     for (DerTable *t = g_ders; t; t = t->next)
@@ -573,10 +574,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         snprintf(uri, sizeof uri, "file://%s", res);
         loc = uri;
     }
-    fmi2Component c = F.Instantiate(instanceName, fmuType, fmuGUID, loc, functions, visible,
-                                    loggingOn);
-    if (c) der_clear(c);
-    return c;
+    return F.Instantiate(instanceName, fmuType, fmuGUID, loc, functions, visible, loggingOn);
 }
 
 FMI2_Export void fmi2FreeInstance(fmi2Component c) {
