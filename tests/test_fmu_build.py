@@ -8,14 +8,15 @@ import pytest
 
 from fmu_helpers import Session
 from fmus.framework import docs
-from fmus.framework.build import FMUS_DIR, SPECS, BuildError, build_fmu
+from fmus.framework.build import FMUS_DIR, SPECS, BuildError, build_fmu, shipped_package
 from fmus.suspension.vehicle import default_vehicle
 from orchestrator.parameters import vehicle_parameters
 
 
 def test_shipped_code_has_names_unique_to_each_fmu(fmu_paths):
     for model, path in fmu_paths.items():
-        pkg = SPECS[model].package
+        pkg = shipped_package(path)
+        assert pkg.startswith(SPECS[model].package + "_"), (model, pkg)
         with zipfile.ZipFile(path) as z:
             tops = {n.split("/")[1] for n in z.namelist()
                     if n.startswith("resources/") and n.count("/") >= 2}
@@ -28,12 +29,12 @@ def test_two_fmus_in_one_process_keep_their_own_code(fmu_paths):
         pytest.skip("needs Suspension and Steering")
     a = Session(fmu_paths["Suspension"]).init()
     b = Session(fmu_paths["Steering"]).init()
+    pa, pb = shipped_package(fmu_paths["Suspension"]), shipped_package(fmu_paths["Steering"])
     try:
-        for pkg in ("shimmy_fmu_suspension", "shimmy_fmu_steering"):
+        for pkg in (pa, pb):
             mod = sys.modules[f"{pkg}.framework.slave"]
             assert pkg in mod.__file__
-        assert sys.modules["shimmy_fmu_suspension.framework.slave"] is not \
-            sys.modules["shimmy_fmu_steering.framework.slave"]
+        assert sys.modules[f"{pa}.framework.slave"] is not sys.modules[f"{pb}.framework.slave"]
     finally:
         a.close()
         b.close()

@@ -21,12 +21,14 @@ pythonfmu leaves out units, dependencies and InitialUnknowns, which is why
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib
 import json
 import os
 import shutil
 import sys
 import tempfile
+import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,10 +37,20 @@ from xml.etree import ElementTree as ET
 
 from .variables import ANNOTATION_TOOL, UNITS
 
-__all__ = ["FmuSpec", "SPECS", "build_fmu", "build_all", "BuildError", "model_description_xml"]
+__all__ = ["FmuSpec", "SPECS", "build_fmu", "build_all", "BuildError", "model_description_xml",
+           "shipped_package", "GUID_VERSION"]
 
 FMUS_DIR = Path(__file__).resolve().parent.parent
 START_VALUES = "start_values.json"  # same name in slave.py
+#: Changes whenever the recipe of the content hash changes, so an old and a
+#: new build of identical sources never share a GUID by accident.
+GUID_VERSION = "shimmy-guid-1"
+#: The only platform folder our FMUs ship under ``binaries/``.
+LINUX_PLATFORM = "linux64"
+#: Length of the content hash in the shipped package name: 12 hex digits
+#: (48 bits) make a collision between two builds loaded in one process
+#: negligible while keeping module names readable.
+PACKAGE_HASH_CHARS = 12
 
 
 class BuildError(RuntimeError):
@@ -54,6 +66,8 @@ class FmuSpec:
 
     @property
     def package(self):
+        """Prefix of the shipped package name; a build appends its content
+        hash (``shimmy_fmu_<folder>_<hash>``, see :func:`build_fmu`)."""
         return f"shimmy_fmu_{self.folder}"
 
     def slave_class(self):
@@ -68,19 +82,38 @@ SPECS = {s.model: s for s in (FmuSpec("Suspension", "suspension"), FmuSpec("Tire
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "tests", "*.md", "*.png")
 
 
-def _stage(spec, root: Path):
-    pkg = root / spec.package
+def _toml_to_json(path: Path):
+    """Data files are shipped as JSON: the FMU then needs no TOML reader
+    (``tomllib`` is missing on Python 3.10, ``tomli`` on most hosts)."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10: the project depends on tomli there
+        import tomli as tomllib
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+        text = json.dumps(data, indent=1, sort_keys=True, allow_nan=False)
+    except (tomllib.TOMLDecodeError, TypeError, ValueError) as exc:
+        raise BuildError(f"{path}: cannot ship it as JSON ({exc})") from exc
+    path.with_suffix(".json").write_text(text + "\n")
+    path.unlink()
+
+
+def _stage(spec, root: Path, package: str):
+    pkg = root / package
     pkg.mkdir()
     (pkg / "__init__.py").write_text(
         f'"""{spec.model} FMU code shipped by shimmy-cosim (unique package name)."""\n')
     shutil.copytree(FMUS_DIR / "framework", pkg / "framework", ignore=shutil.ignore_patterns(
         "__pycache__", "*.pyc", "build.py", "native_build.py", "native", "docs.py"))
     shutil.copytree(FMUS_DIR / spec.folder, pkg / spec.folder, ignore=_IGNORE)
-    script = root / f"{spec.package}_slave.py"
+    for data in sorted((pkg / spec.folder).rglob("*.toml")):
+        _toml_to_json(data)
+    script = root / f"{package}_slave.py"
     script.write_text(
         f'"""pythonfmu entry script of the {spec.model} FMU."""\n'
         "import builtins as _builtins\n\n"
-        f"from {spec.package}.{spec.folder}.fmu import {spec.model}\n\n"
+        f"from {package}.{spec.folder}.fmu import {spec.model}\n\n"
         "# pythonfmu (0.6.x-0.7.x, PySlaveInstance.cpp findClass) re-executes this\n"
         "# script at every fmi2Instantiate and then releases one reference to the\n"
         "# module's globals that it never owned (Py_DECREF on the borrowed result of\n"
@@ -102,15 +135,35 @@ def _fmt_start(var):
 
 
 def model_description_xml(old_xml: bytes, variables, dependencies,
-                          interpolate_inputs=False) -> bytes:
+                          interpolate_inputs=False, guid=None) -> bytes:
     """Complete pythonfmu's modelDescription from the variable table.
 
-    ``dependencies``: output name -> list of input names (direct feedthrough).
-    ``interpolate_inputs``: declare ``canInterpolateInputs`` (the slave reads
-    input derivatives, which only the native loader implements).
+    Parameters
+    ----------
+    old_xml : bytes
+        pythonfmu's modelDescription.xml.
+    variables : sequence of Var
+        The variable table, in value-reference order.
+    dependencies : dict
+        Output name -> list of input names (direct feedthrough).
+    interpolate_inputs : bool
+        Declare ``canInterpolateInputs`` (the slave reads input derivatives,
+        which only the native loader implements).
+    guid : str, optional
+        Replaces pythonfmu's random GUID.
+
+    Returns
+    -------
+    bytes
+        The completed modelDescription.xml. pythonfmu's
+        ``generationDateAndTime`` is left out (it is optional in FMI 2.0): a
+        timestamp would make two builds of the same sources differ.
     """
     old = ET.fromstring(old_xml)
-    root = ET.Element("fmiModelDescription", dict(old.attrib))
+    attrib = {k: v for k, v in old.attrib.items() if k != "generationDateAndTime"}
+    if guid is not None:
+        attrib["guid"] = guid
+    root = ET.Element("fmiModelDescription", attrib)
     cs = old.find("CoSimulation")
     if cs is not None:  # schema order: CoSimulation, UnitDefinitions, ...
         if interpolate_inputs:
@@ -177,25 +230,103 @@ def model_description_xml(old_xml: bytes, variables, dependencies,
     return parseString(ET.tostring(root, "utf-8")).toprettyxml(indent="  ", encoding="UTF-8")
 
 
-def _rewrite_zip(path: Path, replace: dict, add: dict, remove=()):
+def shipped_package(fmu_path) -> str:
+    """Name of the Python package a built FMU ships (``shimmy_fmu_<folder>_<hash>``).
+
+    Raises
+    ------
+    BuildError
+        The file is not an FMU built by :func:`build_fmu`.
+    """
+    try:
+        with zipfile.ZipFile(fmu_path) as z:
+            module = z.read("resources/slavemodule.txt").decode().strip()
+    except (OSError, KeyError, zipfile.BadZipFile) as exc:
+        raise BuildError(f"{fmu_path}: not a pythonfmu FMU ({exc})") from exc
+    if not module.endswith("_slave"):
+        raise BuildError(f"{fmu_path}: slave module {module!r} was not written by build_fmu")
+    return module[:-len("_slave")]
+
+
+def _tree_digest(root: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(p for p in root.rglob("*") if p.is_file() and "__pycache__" not in p.parts):
+        rel = f.relative_to(root).as_posix().encode()
+        data = f.read_bytes()
+        h.update(b"%d:%s%d:" % (len(rel), rel, len(data)))
+        h.update(data)
+    return h.hexdigest()
+
+
+def _package_name(spec, starts) -> str:
+    """Package name unique to the code and data an FMU ships.
+
+    Modules are cached in ``sys.modules`` by name, so two builds of one
+    model loaded in one process must not share a name unless their code is
+    the same: the name carries a hash of the staged tree (staged once under
+    the fixed prefix, so the hash does not depend on itself).
+    """
+    with tempfile.TemporaryDirectory(prefix=f"shimmy_hash_{spec.folder}_") as td:
+        _, pkg = _stage(spec, Path(td), spec.package)
+        if starts:
+            (pkg / START_VALUES).write_text(json.dumps(starts, indent=1, sort_keys=True))
+        digest = _tree_digest(Path(td))
+    return f"{spec.package}_{digest[:PACKAGE_HASH_CHARS]}"
+
+
+def _content_guid(entries: dict, md_without_guid: bytes, options: dict, exclude=()) -> str:
+    """GUID derived from everything that makes up the FMU.
+
+    ``entries``: final zip contents (name -> bytes); names in ``exclude``
+    (the compiled loader, whose bytes depend on the compiler, not on what it
+    does) are represented by ``options`` instead (loader source, baked paths).
+    """
+    h = hashlib.sha256(GUID_VERSION.encode())
+    for name in sorted(entries):
+        if name == "modelDescription.xml" or name in exclude:
+            continue
+        data = entries[name]
+        h.update(b"%d:%s%d:" % (len(name.encode()), name.encode(), len(data)))
+        h.update(data)
+    h.update(b"modelDescription:" + md_without_guid)
+    h.update(b"options:" + json.dumps(options, sort_keys=True).encode())
+    return str(uuid.UUID(bytes=h.digest()[:16]))
+
+
+def _write_zip(path: Path, entries: dict):
     tmp = path.with_suffix(".tmp")
-    with zipfile.ZipFile(path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            if item.filename in remove:
-                continue
-            data = replace.get(item.filename, None)
-            zout.writestr(item.filename, zin.read(item.filename) if data is None else data)
-        for name, data in add.items():
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name, data in entries.items():
             zout.writestr(name, data)
     os.replace(tmp, path)
 
 
-def build_fmu(model: str, out_dir, native_loader=True, start_values=None) -> Path:
-    """Build ``<out_dir>/<model>.fmu``; returns its path.
+_BUILD_OPTIONS = dict(needsExecutionTool="false", canGetAndSetFMUstate="true",
+                      canSerializeFMUstate="true")
 
-    ``start_values`` (name -> value) replaces the start values of
-    parameters, both in the modelDescription and at run time (shipped as
-    ``start_values.json`` in the FMU's package).
+
+def build_fmu(model: str, out_dir, native_loader=True, start_values=None) -> Path:
+    """Build ``<out_dir>/<model>.fmu``.
+
+    Parameters
+    ----------
+    model : str
+        One of :data:`SPECS`.
+    out_dir : path-like
+        Destination folder (created if needed).
+    native_loader : bool
+        Replace pythonfmu's Linux binary by the native loader.
+    start_values : dict, optional
+        Parameter name -> value; replaces the start values both in the
+        modelDescription and at run time (shipped as ``start_values.json``
+        in the FMU's package).
+
+    Returns
+    -------
+    Path
+        The FMU. Its package name and GUID are functions of its content
+        (shipped sources and data, modelDescription, build options, the
+        paths baked into the loader): the same sources build the same GUID.
 
     Raises
     ------
@@ -220,42 +351,58 @@ def build_fmu(model: str, out_dir, native_loader=True, start_values=None) -> Pat
     inst.values.update(starts)
     inst._do_setup({n: inst.values[n] for n in inst.parameters})
     deps = inst.output_dependencies()
+    package = _package_name(spec, starts)
     with tempfile.TemporaryDirectory(prefix=f"shimmy_build_{spec.folder}_") as td:
         td = Path(td)
         stage = td / "stage"
         stage.mkdir()
-        script, pkg = _stage(spec, stage)
+        script, pkg = _stage(spec, stage, package)
         if starts:
-            (pkg / START_VALUES).write_text(json.dumps(starts, indent=1))
+            (pkg / START_VALUES).write_text(json.dumps(starts, indent=1, sort_keys=True))
         raw = td / f"{model}.fmu"
         try:
-            FmuBuilder.build_FMU(script, dest=raw, project_files=[pkg],
-                                 needsExecutionTool="false", canGetAndSetFMUstate="true",
-                                 canSerializeFMUstate="true")
+            FmuBuilder.build_FMU(script, dest=raw, project_files=[pkg], **_BUILD_OPTIONS)
         except Exception as exc:  # noqa: BLE001 - report which FMU failed
             raise BuildError(f"pythonfmu could not build {model}: {exc}") from exc
         finally:
             sys.path[:] = [p for p in sys.path if not p.startswith(str(stage))]
-            for name in [m for m in sys.modules if m.startswith(spec.package)
+            for name in [m for m in sys.modules if m.startswith(package)
                          or m == script.stem]:
                 del sys.modules[name]
         with zipfile.ZipFile(raw) as z:
-            md = z.read("modelDescription.xml")
+            entries = {name: z.read(name) for name in z.namelist()}
+        # pythonfmu's Windows DLL has no input derivatives and turns every
+        # bad value into fmi2Fatal; only binaries we stand behind are shipped.
+        for name in [n for n in entries if n.startswith("binaries/")
+                     and not n.startswith(f"binaries/{LINUX_PLATFORM}/")]:
+            del entries[name]
+        md = entries["modelDescription.xml"]
         variables = [dataclasses.replace(v, start=starts[v.name]) if v.name in starts else v
                      for v in cls.VARIABLES]
-        replace = {"modelDescription.xml": model_description_xml(
-            md, variables, deps, interpolate_inputs=cls.INTERPOLATE_INPUTS and native_loader)}
-        add = {}
+        interpolate = cls.INTERPOLATE_INPUTS and native_loader
+
+        def description(guid):
+            return model_description_xml(md, variables, deps, interpolate_inputs=interpolate,
+                                         guid=guid)
+
         readme = FMUS_DIR / spec.folder / "README.md"
         if readme.exists():
-            add["documentation/README.md"] = readme.read_bytes()
-        remove = ()
+            entries["documentation/README.md"] = readme.read_bytes()
+        options = {"build": _BUILD_OPTIONS, "native_loader": bool(native_loader)}
+        loader = None
         if native_loader:
-            from .native_build import loader_entries
-            rep, extra, remove = loader_entries(raw, model)
-            replace.update(rep)
-            add.update(extra)
-        _rewrite_zip(raw, replace, add, remove)
+            from . import native_build
+            loader = native_build.LoaderBuild(raw, model)
+            for name in loader.remove:
+                entries.pop(name, None)
+            entries.update(loader.files)
+            options["loader"] = loader.identity()
+        guid = _content_guid(entries, description(""), options,
+                             exclude=loader.compiled if loader else ())
+        entries["modelDescription.xml"] = description(guid)
+        if loader:
+            entries.update(loader.compile(guid))
+        _write_zip(raw, entries)
         final = out_dir / f"{model}.fmu"
         tmp = out_dir / f".{model}.fmu.tmp"
         shutil.copyfile(raw, tmp)

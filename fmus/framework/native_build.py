@@ -15,6 +15,7 @@ site-packages folders holding the modules the FMU imports (numpy, scipy).
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import os
 import shlex
@@ -28,8 +29,8 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-__all__ = ["loader_entries", "host_requirements", "build_loader", "REQUIRED_MODULES",
-           "INNER_SUFFIX", "NATIVE_DIR"]
+__all__ = ["LoaderBuild", "loader_entries", "host_requirements", "baked_environment",
+           "build_loader", "REQUIRED_MODULES", "INNER_SUFFIX", "NATIVE_DIR"]
 
 NATIVE_DIR = Path(__file__).resolve().parent / "native"
 PLATFORM_DIR = "binaries/linux64"
@@ -113,12 +114,21 @@ def _stdlib_landmark():
     return f"{rel}/os.py"
 
 
-def host_requirements(model_id: str) -> dict:
-    """The values baked into the loader for ``model_id`` (documentation and tests)."""
+def baked_environment() -> dict:
+    """The values of the building interpreter that every loader bakes in.
+
+    Returns
+    -------
+    dict
+        ``executable``, ``libpython_path``, ``libpython_soname``,
+        ``py_version``, ``py_full_version``, ``pythonhome`` (its
+        ``sys.base_prefix``), ``stdlib_landmark``, ``site_dirs`` and
+        ``required_modules``: an FMU built by another interpreter or venv
+        differs in at least one of them.
+    """
     lib, soname = _libpython()
     return {
-        "model_id": model_id,
-        "inner_lib": model_id + INNER_SUFFIX,
+        "executable": sys.executable,
         "libpython_path": lib,
         "libpython_soname": soname,
         "py_version": f"{sys.version_info.major}.{sys.version_info.minor}",
@@ -128,6 +138,11 @@ def host_requirements(model_id: str) -> dict:
         "site_dirs": _site_dirs(),
         "required_modules": list(REQUIRED_MODULES),
     }
+
+
+def host_requirements(model_id: str) -> dict:
+    """The values baked into the loader for ``model_id`` (documentation and tests)."""
+    return {"model_id": model_id, "inner_lib": model_id + INNER_SUFFIX, **baked_environment()}
 
 
 def _config_header(cfg: dict) -> str:
@@ -143,8 +158,11 @@ def _config_header(cfg: dict) -> str:
              f"#define SHIMMY_STDLIB_LANDMARK {q(cfg['stdlib_landmark'])}",
              "#define SHIMMY_SITE_DIRS " + "".join(q(d) + ", " for d in cfg["site_dirs"]),
              "#define SHIMMY_REQUIRED_MODULES "
-             + "".join(q(m) + ", " for m in cfg["required_modules"]),
-             ""]
+             + "".join(q(m) + ", " for m in cfg["required_modules"])]
+    if cfg.get("guid"):
+        # The loader refuses an fmi2Instantiate whose GUID is not this one.
+        lines.append(f"#define SHIMMY_GUID {q(cfg['guid'])}")
+    lines.append("")
     return "\n".join(lines)
 
 
@@ -232,26 +250,66 @@ def _model_identifier(md_xml: bytes, fallback: str) -> str:
     return cs.get("modelIdentifier") if cs is not None and cs.get("modelIdentifier") else fallback
 
 
-def loader_entries(raw_fmu, model):
+class LoaderBuild:
+    """The loader installed into one pythonfmu FMU, in two steps.
+
+    The FMU's GUID is a hash of its content, baked paths included, and the
+    loader needs the GUID compiled in: so first everything except the
+    loader binary (:attr:`files`, :meth:`identity`), then :meth:`compile`.
+
+    Parameters
+    ----------
+    raw_fmu : path-like
+        The FMU as pythonfmu wrote it.
+    model : str
+        Model name (fallback for the modelIdentifier).
+
+    Raises
+    ------
+    BuildError
+        The FMU has no pythonfmu Linux binary.
+    """
+
+    def __init__(self, raw_fmu, model):
+        raw_fmu = Path(raw_fmu)
+        with zipfile.ZipFile(raw_fmu) as z:
+            model_id = _model_identifier(z.read("modelDescription.xml"), model)
+            self.arc = f"{PLATFORM_DIR}/{model_id}.so"
+            try:
+                original = z.read(self.arc)
+            except KeyError as exc:
+                raise _error(f"native loader: {raw_fmu.name} has no {self.arc}") from exc
+        if b"PyGILState_Ensure" not in original:
+            raise _error(f"native loader: {self.arc} in {raw_fmu.name} is not pythonfmu's binary")
+        self.model_id = model_id
+        self.cfg = host_requirements(model_id)
+        #: zip entries added next to the loader (name -> bytes)
+        self.files = {f"{PLATFORM_DIR}/{self.cfg['inner_lib']}": original,
+                      "documentation/host_requirements.txt":
+                          _requirements_text(self.cfg).encode()}
+        #: zip entries the loader replaces (its own binary)
+        self.compiled = (self.arc,)
+        #: zip entries to drop
+        self.remove = ()
+
+    def identity(self) -> dict:
+        """What determines the loader binary: its source and the baked values."""
+        return {"loader_c": hashlib.sha256((NATIVE_DIR / "loader.c").read_bytes()).hexdigest(),
+                "config": self.cfg}
+
+    def compile(self, guid: str) -> dict:
+        """Compile the loader with ``guid`` baked in; returns ``{arc: bytes}``."""
+        cfg = dict(self.cfg, guid=guid)
+        with tempfile.TemporaryDirectory(prefix="shimmy_loader_") as td:
+            so = build_loader(self.model_id, Path(td) / f"{self.model_id}.so", cfg)
+            return {self.arc: so.read_bytes()}
+
+
+def loader_entries(raw_fmu, model, guid=None):
     """Zip changes that install the loader in the pythonfmu FMU ``raw_fmu``.
 
-    Returns ``(replace, add, remove)`` as :func:`build._rewrite_zip` expects.
+    Returns ``(replace, add, remove)``: entries to replace, to add and to
+    drop. ``guid``: the GUID the loader accepts (None: any).
     """
-    raw_fmu = Path(raw_fmu)
-    with zipfile.ZipFile(raw_fmu) as z:
-        model_id = _model_identifier(z.read("modelDescription.xml"), model)
-        arc = f"{PLATFORM_DIR}/{model_id}.so"
-        try:
-            original = z.read(arc)
-        except KeyError as exc:
-            raise _error(f"native loader: {raw_fmu.name} has no {arc}") from exc
-    if b"PyGILState_Ensure" not in original:
-        raise _error(f"native loader: {arc} in {raw_fmu.name} is not pythonfmu's binary")
-    cfg = host_requirements(model_id)
-    with tempfile.TemporaryDirectory(prefix="shimmy_loader_") as td:
-        so = build_loader(model_id, Path(td) / f"{model_id}.so", cfg)
-        shim = so.read_bytes()
-    replace = {arc: shim}
-    add = {f"{PLATFORM_DIR}/{cfg['inner_lib']}": original,
-           "documentation/host_requirements.txt": _requirements_text(cfg).encode()}
-    return replace, add, ()
+    lb = LoaderBuild(raw_fmu, model)
+    return lb.compile(guid), dict(lb.files), lb.remove

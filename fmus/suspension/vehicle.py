@@ -1,7 +1,8 @@
 """Vehicle data set: schema, loading with validation, TOML writing.
 
 The data set is one TOML file (``default_vehicle.toml`` ships with the
-package).  Every value is declared once in :data:`SCHEMA` with its unit,
+package; inside a built FMU the same data ships as ``default_vehicle.json``,
+so the FMU reads it with the standard library on every Python version).  Every value is declared once in :data:`SCHEMA` with its unit,
 allowed range and source; the loader checks a user's file against it and the
 writer regenerates a commented file from it.  Hardpoints and parts are given
 for the left side (ISO 8855: x forward, y left, z up; z measured from the
@@ -11,21 +12,30 @@ wheel-centre height) and mirrored (y -> -y) for the right side.
 from __future__ import annotations
 
 import copy
+import json
 import math
 import os
 import tempfile
 from dataclasses import dataclass
 from importlib import resources
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 __all__ = ["VehicleError", "SCHEMA", "load_vehicle", "default_vehicle",
            "default_vehicle_path", "dump_vehicle", "get", "set_value"]
 
 DEFAULT_FILE = "default_vehicle.toml"
+#: The default data set as the FMU build ships it (fmus/framework/build.py).
+BAKED_FILE = "default_vehicle.json"
+
+
+def _tomllib():
+    # Imported on first use only: the FMUs never read TOML, and Python 3.10
+    # has no tomllib (tomli is a dependency of the project there, not of
+    # the hosts that run the FMUs).
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+    return tomllib
 
 
 class VehicleError(ValueError):
@@ -268,6 +278,7 @@ def load_vehicle(path=None):
         key, wrong type, value out of range, coincident hardpoints.
     """
     path = default_vehicle_path() if path is None else os.fspath(path)
+    tomllib = _tomllib()
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
@@ -282,7 +293,19 @@ def load_vehicle(path=None):
 
 
 def default_vehicle():
-    """The shipped default data set (validated)."""
+    """The shipped default data set (validated).
+
+    Inside a built FMU it is read from the JSON copy the build bakes next to
+    this module; from the sources, from the TOML file.
+    """
+    baked = resources.files(__package__).joinpath(BAKED_FILE)
+    if baked.is_file():
+        where = f"vehicle data {str(baked)!r}"
+        try:
+            data = json.loads(baked.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise VehicleError(f"{where}: cannot read ({exc})") from None
+        return validate(data, where=where)
     return load_vehicle(None)
 
 
