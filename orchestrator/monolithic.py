@@ -4,13 +4,17 @@ into one LTI system with python-control ``interconnect``.
 Components (all linear, at a constant speed V):
 
 * suspension: Eq. 13 state space, rolling condition
-  (:func:`fmus.suspension.statespace.state_space_matrices`);
+  (:func:`fmus.suspension.statespace.state_space_matrices`), with the
+  steering gear below the torsion bar on its rack
+  (:func:`fmus.suspension.steering_gear.with_steering_gear`);
 * tire_left, tire_right: :func:`fmus.tire.tire.linearize` at V;
-* steering: :func:`fmus.steering.steering.state_space`.
+* steering: the upper column,
+  :func:`fmus.steering.steering.upper_state_space`.
 
 Connections are those of :func:`orchestrator.system.shimmy_system`
-(wheel-centre motion to the tires, tire forces to the suspension, rack
-motion to the steering, rack force back).  Named exogenous inputs:
+(wheel-centre motion to the tires, tire forces to the suspension,
+lower-column angle and rate to the steering, the torque of the torsion bar
+and the EPS back).  Named exogenous inputs:
 ``road.z_left``, ``road.zdot_left`` (and right), per tire ``Fx_ext`` and the
 unbalance signals ``F_unb_x``, ``F_unb_z``, ``M_unb_x``, ``M_unb_z``,
 ``F_rfv``.  Outputs are named ``instance.variable`` like the co-simulation
@@ -34,8 +38,10 @@ import numpy as np
 
 from fmus.steering import steering as steering_physics
 from fmus.steering.fmu import PARAMETER_FIELDS
+from fmus.suspension.fmu import GEAR_FIELDS
 from fmus.suspension.mcpherson import build_suspension
 from fmus.suspension.statespace import state_space_matrices
+from fmus.suspension.steering_gear import GearParameters, with_steering_gear
 from fmus.tire import tire as tire_physics
 
 from .parameters import component_parameters
@@ -90,7 +96,9 @@ def linear_system(vehicle=None, case=None, speed=None, outputs=None):
     V = _speed(case) if speed is None else float(speed)
     if not (math.isfinite(V) and V >= 0):
         raise MonolithicError(f"speed = {V!r} m/s: allowed >= 0")
-    sus_ss = state_space_matrices(build_suspension(vehicle, "rolling"))
+    gp = component_parameters("Suspension", vehicle, case.get("suspension", {}))
+    sus_ss = with_steering_gear(state_space_matrices(build_suspension(vehicle, "rolling")),
+                                GearParameters(**{f: gp[n] for n, f in GEAR_FIELDS.items()}))
     systems = [_ss(control, sus_ss.A, sus_ss.B, sus_ss.C, sus_ss.D, sus_ss.inputs,
                    sus_ss.outputs, "suspension")]
     for side in SIDES:
@@ -100,7 +108,7 @@ def linear_system(vehicle=None, case=None, speed=None, outputs=None):
         systems.append(_ss(control, lt.A, lt.B, lt.C, lt.D, lt.inputs, lt.outputs,
                            f"tire_{side}"))
     sp = component_parameters("Steering", vehicle, case.get("steering", {}))
-    st = steering_physics.state_space(
+    st = steering_physics.upper_state_space(
         steering_physics.SteeringParameters(**{f: sp[n] for n, f in PARAMETER_FIELDS.items()}))
     systems.append(_ss(control, st.A, st.B, st.C, st.D, st.inputs, st.outputs, "steering"))
 
@@ -112,9 +120,9 @@ def linear_system(vehicle=None, case=None, speed=None, outputs=None):
             conn.append([f"{t}.{i}", f"suspension.{o}_{side}"])
         for f in ("Fx", "Fy", "Fz", "Mx", "My", "Mz"):
             conn.append([f"suspension.{f}_{side}", f"{t}.{f}"])
-    conn += [["steering.rack_y", "suspension.rack_y"],
-             ["steering.rack_vy", "suspension.rack_vy"],
-             ["suspension.F_rack", "steering.F_rack"]]
+    conn += [["steering.column_angle", "suspension.column_angle"],
+             ["steering.column_rate", "suspension.column_rate"],
+             ["suspension.column_torque", "steering.column_torque"]]
     inputs = []
     for side in SIDES:
         t = f"tire_{side}"

@@ -109,12 +109,16 @@ def eigen_analysis(vehicle=None, speed_kmh=120.0, case=None, _ctx=None):
     sys = linear_system(vehicle, case, speed=v / 3.6, outputs=outs)
     A = np.asarray(sys.A)
     n, ns = A.shape[0], 2 * ctx.k
-    n_steer = 4
-    n_tire = (n - ns - n_steer) // 2
-    _check_layout(sys, ctx, ns, n_steer, label)
-    groups = {"suspension": slice(0, ns), "tire_left": slice(ns, ns + n_tire),
-              "tire_right": slice(ns + n_tire, ns + 2 * n_tire),
-              "steering": slice(n - n_steer, n)}
+    # The steering column: the lower column's two states (inside the
+    # suspension instance, after the Eq. 13 states) and the upper column's
+    # two (the steering instance, last).
+    n_gear, n_upper = 2, 2
+    n_tire = (n - ns - n_gear - n_upper) // 2
+    steer = np.r_[ns:ns + n_gear, n - n_upper:n]
+    _check_layout(sys, ctx, ns, steer, label)
+    t0 = ns + n_gear
+    groups = {"suspension": slice(0, ns), "tire_left": slice(t0, t0 + n_tire),
+              "tire_right": slice(t0 + n_tire, t0 + 2 * n_tire), "steering": steer}
 
     lam, V = np.linalg.eig(A)
     W = np.linalg.inv(V)  # rows: left eigenvectors, W V = I
@@ -137,9 +141,11 @@ def eigen_analysis(vehicle=None, speed_kmh=120.0, case=None, _ctx=None):
             "A": A}
 
 
-def _check_layout(sys, ctx, ns, n_steer, label):
+def _check_layout(sys, ctx, ns, steer, label):
     """python-control stacks subsystem states in list order: suspension
-    first, steering last.  Check it on outputs without feedthrough."""
+    (Eq. 13, then the lower column) first, the upper column last.  Check it
+    on the wheel-centre x (Eq. 13 states only) and the torsion-bar torque
+    (column states only)."""
     C = np.asarray(sys.C)
     from fmus.suspension.statespace import output_names
 
@@ -149,7 +155,7 @@ def _check_layout(sys, ctx, ns, n_steer, label):
     scale = np.abs(row).max()
     ok = (np.allclose(C[i, :ns], row, atol=1e-9 * scale)
           and np.allclose(C[i, ns:], 0.0, atol=1e-9 * scale)
-          and np.allclose(C[j, :-n_steer], 0.0, atol=1e-9 * np.abs(C[j]).max()))
+          and np.allclose(np.delete(C[j], steer), 0.0, atol=1e-9 * np.abs(C[j]).max()))
     if not ok:
         raise RuntimeError("linear_system no longer stacks suspension states first and "
                            "steering states last; orchestrator.stability needs updating")

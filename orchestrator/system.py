@@ -11,16 +11,21 @@ The shimmy system: instances ``suspension``, ``tire_left``, ``tire_right``,
     road ── z, zdot, speed, acceleration ──> tire_left / tire_right
     suspension ── wheel-centre motion, toe, camber ──> tire_left / tire_right
     tire_* ── wheel-centre forces and moments ──> suspension
-    suspension ── rack displacement and velocity ──> steering
-    steering ── rack force, its column part and held-rack rates ──> suspension
+    suspension ── lower-column angle and rate ──> steering
+    steering ── torque of the torsion bar and EPS on the lower column ──> suspension
+
+The cut between Suspension and Steering is the torsion bar: the stiff
+rack-pinion-intermediate-shaft-column chain is inside the Suspension FMU.
+Every FMU's defaults are the shipped vehicle and the main-job case, so the
+connections and the tires' ``side`` are all a system needs.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["Component", "Connection", "Experiment", "System", "shimmy_system", "rack_coupling",
-           "SHIMMY_INSTANCES", "case_parameters"]
+__all__ = ["Component", "Connection", "Experiment", "System", "shimmy_system",
+           "SHIMMY_INSTANCES", "TIRE_SIDE", "case_parameters"]
 
 
 @dataclass
@@ -100,13 +105,14 @@ def _shimmy_connections():
             con.append(Connection("suspension", f"{out}_{side}", tire, inp))
         for f in ("Fx", "Fy", "Fz", "Mx", "My", "Mz"):
             con.append(Connection(tire, f, "suspension", f"{f}_{side}"))
-    con += [Connection("suspension", "rack_y", "steering", "rack_y"),
-            Connection("suspension", "rack_vy", "steering", "rack_vy"),
-            Connection("steering", "F_rack", "suspension", "F_rack"),
-            Connection("steering", "F_rack_rate", "suspension", "F_rack_rate"),
-            Connection("steering", "F_rack_accel", "suspension", "F_rack_accel"),
-            Connection("steering", "F_rack_column", "suspension", "F_rack_column")]
+    con += [Connection("suspension", "column_angle", "steering", "column_angle"),
+            Connection("suspension", "column_rate", "steering", "column_rate"),
+            Connection("steering", "column_torque", "suspension", "column_torque")]
     return con
+
+
+#: The Tire FMU's Integer ``side`` parameter per side.
+TIRE_SIDE = {"left": 1, "right": 2}
 
 
 def case_parameters(speed_kmh=120.0, road_class="D", unbalance_g=40.0, seed=1,
@@ -134,35 +140,17 @@ def case_parameters(speed_kmh=120.0, road_class="D", unbalance_g=40.0, seed=1,
             "ramp_start_time": 0.0 if ramp_start_time is None else float(ramp_start_time)})
     elif speed_mode != "constant":
         raise ValueError(f"speed_mode = {speed_mode!r}: allowed 'constant' or 'ramp'")
-    params = {
-        "road": road,
-        "tire_left": {"side": "left", "unbalance_mass": 0.0},
-        "tire_right": {"side": "right", "unbalance_mass": 0.0},
-        "suspension": {}, "steering": {},
-    }
-    params[f"tire_{unbalance_side}"]["unbalance_mass"] = float(unbalance_g)  # [g]
+    if unbalance_side not in TIRE_SIDE:
+        raise ValueError(f"unbalance_side = {unbalance_side!r}: allowed 'left' or 'right'")
+    params = {"road": road, "suspension": {}, "steering": {}}
+    for side, code in TIRE_SIDE.items():
+        # Both keys on both tires: each tire applies the one of its side.
+        params[f"tire_{side}"] = {"side": code, "unbalance_mass_left": 0.0,
+                                  "unbalance_mass_right": 0.0}
+        params[f"tire_{side}"][f"unbalance_mass_{unbalance_side}"] = float(unbalance_g)  # [g]
     if unbalance_phase is not None:
         params[f"tire_{unbalance_side}"]["unbalance_phase"] = float(unbalance_phase)
     return params
-
-
-def rack_coupling(vehicle=None, steering=None):
-    """The steering's rack-force Jacobian ``(dF_rack/d rack_y [N/m],
-    dF_rack/d rack_vy [N s/m])`` (its D matrix), bound to the Suspension
-    FMU's ``rack_coupling_*`` parameters: together with the connected
-    ``F_rack_rate`` the suspension then integrates the stiff shaft within
-    the step (see ``fmus/suspension/fmu.py``)."""
-    from fmus.steering import steering as steering_physics
-    from fmus.steering.fmu import PARAMETER_FIELDS
-
-    from .parameters import component_parameters
-
-    p = component_parameters("Steering", vehicle, steering or {})
-    ss = steering_physics.state_space(steering_physics.SteeringParameters(
-        **{f: p[n] for n, f in PARAMETER_FIELDS.items()}))
-    i = list(ss.outputs).index("F_rack")
-    return (float(ss.D[i, list(ss.inputs).index("rack_y")]),
-            float(ss.D[i, list(ss.inputs).index("rack_vy")]))
 
 
 def shimmy_system(fmu_paths, vehicle=None, case=None, experiment=None):
@@ -176,9 +164,14 @@ def shimmy_system(fmu_paths, vehicle=None, case=None, experiment=None):
         Vehicle data set; its values are bound as parameters of every FMU
         that declares them (by name).
     case : dict, optional
-        Instance -> extra parameters (:func:`case_parameters`).
+        Instance -> extra parameters (:func:`case_parameters`).  A case
+        value equal to the FMU's default is not bound (so that the main job
+        binds no String, which FMPy's SSP master cannot set), except a
+        tire's ``side``, which is always bound.
     experiment : Experiment, optional
     """
+    from fmus.framework.build import SPECS
+
     from .parameters import vehicle_parameters
 
     models = {"suspension": "Suspension", "tire_left": "Tire", "tire_right": "Tire",
@@ -186,14 +179,12 @@ def shimmy_system(fmu_paths, vehicle=None, case=None, experiment=None):
     case = case_parameters() if case is None else case
     comps = []
     for inst in SHIMMY_INSTANCES:
+        variables = SPECS[models[inst]].slave_class().VARIABLES
         params = {}
         if vehicle is not None:
-            from fmus.framework.build import SPECS
-            params.update(vehicle_parameters(vehicle, SPECS[models[inst]].slave_class().VARIABLES))
-        if inst == "suspension":
-            k, c = rack_coupling(vehicle, case.get("steering", {}))
-            params.update({"rack_coupling_stiffness": k, "rack_coupling_damping": c,
-                           "rack_coupling_column_force": True})
-        params.update(case.get(inst, {}))
+            params.update(vehicle_parameters(vehicle, variables))
+        start = {v.name: v.start for v in variables}
+        params.update({k: x for k, x in case.get(inst, {}).items()
+                       if k == "side" or k not in start or x != start[k]})
         comps.append(Component(inst, str(fmu_paths[models[inst]]), params))
     return System("shimmy", comps, _shimmy_connections(), experiment or Experiment())

@@ -87,14 +87,14 @@ PATH_OUTPUTS = {
     "rack.tie_rod_force_left": ("N/N", "lateral (+y) force of the left tie rod on the rack"),
     "rack.tie_rod_force_right": ("N/N", "lateral (+y) force of the right tie rod on the rack"),
     "suspension.rack_y": ("m/N", "rack displacement, +y"),
-    "steering.F_rack": ("N/N", "force of the steering system on the rack, +y"),
+    "suspension.F_rack": ("N/N", "force of the steering gear on the rack, +y"),
 }
 
 #: Model outputs requested from :func:`orchestrator.monolithic.linear_system`.
 _MODEL_OUTPUTS = [n for n in PATH_OUTPUTS if n.split(".")[0] in ("steering", "suspension")
                   and "[" not in n]
 _SUS_INPUT_SOURCES = ([f"tire_{s}.{f}" for s in ("left", "right")
-                       for f in ("Fx", "Fy", "Fz", "Mx", "My", "Mz")] + ["steering.F_rack"])
+                       for f in ("Fx", "Fy", "Fz", "Mx", "My", "Mz")] + ["suspension.F_rack"])
 
 #: Above this eigenvector condition number the modal evaluation is not
 #: trusted and ``control.frequency_response`` is used.
@@ -195,14 +195,20 @@ def _cached_rack_force_rows(vehicle, build_suspension):
 
 
 def _steering_params(vehicle, case):
+    """The whole column's parameters: the upper column from the Steering
+    FMU's parameters, the gear below the torsion bar from the
+    Suspension's."""
     from fmus.steering import steering as steering_physics
     from fmus.steering.fmu import PARAMETER_FIELDS
+    from fmus.suspension.fmu import GEAR_FIELDS
 
     from .parameters import component_parameters
 
     sp = component_parameters("Steering", vehicle, case.get("steering", {}))
+    gp = component_parameters("Suspension", vehicle, case.get("suspension", {}))
     return steering_physics.SteeringParameters(
-        **{f: sp[n] for n, f in PARAMETER_FIELDS.items()})
+        **{f: sp[n] for n, f in PARAMETER_FIELDS.items()},
+        **{f: gp[n] for n, f in GEAR_FIELDS.items()})
 
 
 def _check_request(speed_kmh, f_hz):

@@ -41,7 +41,7 @@ VARIABLES = (
     Var("road_class", "parameter", "1",
         "ISO 8608 class (geometric-mean Gd(n0) = 16e-6 * 4^i m^3, i = 0 for A) or 'none' (flat)",
         start="D", kind="String", choices=ROAD_CLASSES),
-    Var("seed", "parameter", "1", "Seed of the random phases (numpy default_rng)", start=0,
+    Var("seed", "parameter", "1", "Seed of the random phases (numpy default_rng); 1 = the shipped case", start=1,
         kind="Integer", min=0, max=2 ** 31 - 1),
     Var("coherence", "parameter", "1",
         "Left/right tracks: 'coherent' (isotropic, gamma = Omega B K1(Omega B)) or "

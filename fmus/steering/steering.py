@@ -1,5 +1,5 @@
-r"""Linear steering-column model driven by the rack: plain physics (numpy and
-scipy only; shipped inside the Steering FMU, never imports pythonfmu).
+r"""Linear steering-column model: plain physics (numpy and scipy only;
+shipped inside the Steering FMU, never imports pythonfmu).
 
 Topology (rack -> steering wheel)::
 
@@ -7,14 +7,23 @@ Topology (rack -> steering wheel)::
                                                          ^ EPS assist         |  c_sw to body
                                                          | G * T_t            |  hands: k_h, c_h
                                                                               |  (+ arm inertia J_h)
+             |<-------- Suspension FMU (fmus/suspension/steering_gear.py) -->|<-- Steering FMU -->|
+                                                                 cut at the torsion bar
+
+The co-simulation cuts the column at the torsion bar, its most compliant
+element: the Steering FMU is the *upper column* (:func:`upper_state_space`:
+steering wheel, hands, torsion bar, EPS law), driven by the lower-column
+angle; the stiff rack-pinion-intermediate-shaft-column chain sits in the
+Suspension FMU next to the rack.  :func:`state_space` and
+:func:`frequency_response` are the *whole column* driven by the rack, the
+reference that both halves together must reproduce.
 
 Sign conventions (ISO 8855 axes: x forward, y left, z up)
 --------------------------------------------------------
 * Rack displacement ``y`` [m], velocity ``v`` [m/s] and the rack force ``F``
-  [N] are positive towards +y (left), as the suspension FMU's ``rack_y``,
+  [N] are positive towards +y (left), as the suspension's ``rack_y``,
   ``rack_vy`` and ``F_rack``.  ``F`` is the force the steering system
-  (pinion and rack damping) exerts on the rack, so it connects directly to
-  the suspension's ``F_rack`` input.
+  (pinion and rack damping) exerts on the rack.
 * Every angle (steering wheel ``theta_sw``, column ``theta_c``, pinion
   ``theta_p``) [rad] is positive counter-clockwise as seen by the driver,
   i.e. positive = steering left (ISO 8855 steering-wheel angle).
@@ -58,29 +67,35 @@ hands: arm inertia J_h [kg m^2] moving with the wheel, stiffness k_h [N m/rad]
 and damping c_h [N m s/rad] to the body.  Hands-off is
 ``k_h = c_h = J_h = 0`` (the default).  ``F = -g T_i`` is the pinion torque's
 reaction through the rack gear (virtual work ``F dy = -T_i g dy``).  The
-pinion and the rack mass belong to the suspension model (rigid rack
-coupling).
+rack mass belongs to the suspension model (rigid rack coupling).
 
 With the EPS gain the stiffness matrix is not symmetric, but
 ``diag(1, sqrt(1 + G))`` makes it symmetric positive definite (the mass and
 damping matrices are diagonal), so the model stays stable for any G >= 0.
 
-State space
------------
-``x = [theta_c, theta_sw, dtheta_c, dtheta_sw]``, inputs
-``u = [rack_y, rack_vy]`` (displacement and velocity as separate inputs, as
-a co-simulation master delivers them), outputs :data:`OUTPUTS`:
-``x' = A x + B u``, ``y = C x + D u``.  Only the rack force has direct
-feedthrough (of both inputs); steering-wheel angle, rate, acceleration and
-torsion-bar torque depend on the state only (the wheel is reached through
-the torsion bar, a spring).
+Upper column (the Steering FMU)
+------------------------------
+``x = [theta_sw, dtheta_sw]``, inputs ``u = [theta_c, dtheta_c]``
+(``column_angle``, ``column_rate``: angle and rate as separate inputs, as a
+master delivers them), outputs :data:`OUTPUTS`:
+
+.. math::
+
+    (J_{sw} + J_h) \ddot\theta_{sw} = -k_t (\theta_{sw} - \theta_c)
+        - (c_{sw} + c_h) \dot\theta_{sw} - k_h \theta_{sw}, \qquad
+    T_{col} = (1 + G) k_t (\theta_{sw} - \theta_c)
+
+``T_col`` (``column_torque``) is what the torsion bar and the EPS motor
+exert on the lower column; the steering torque, the column torque and the
+wheel acceleration see ``theta_c`` directly, angle and rate do not.
 
 Exact integration over a step (first-order hold)
 ------------------------------------------------
-A master delivers ``y0`` and ``v0`` at the start of a step [t, t + h].  The
-consistent input over the step is the straight line ``y(tau) = y0 + v0 tau``,
-``v(tau) = v0``.  Appending ``y`` and ``v`` to the state (``y' = v``,
-``v' = 0``) makes the input part of an autonomous linear system, so
+A master delivers ``y0 = theta_c`` and ``v0 = dtheta_c`` at the start of a
+step [t, t + h].  The consistent input over the step is the straight line
+``y(tau) = y0 + v0 tau``.  Appending ``y`` and ``v`` to the state
+(``y' = v``, ``v' = 0``) makes the input part of an autonomous linear
+system, so
 
 .. math::
 
@@ -89,32 +104,22 @@ consistent input over the step is the straight line ``y(tau) = y0 + v0 tau``,
     0 & 1 & h \\ 0 & 0 & 1 \end{bmatrix},
     \qquad x_{k+1} = \Phi x_k + \Gamma_y y_0 + \Gamma_v v_0
 
-is the exact solution for that input (cached per step size).  When the rack
-really moves linearly over [t, t + h], splitting the step into h1 + h2 (the
-master then delivers y0 + v0 h1 and v0 at the split point) reproduces the
-same trajectory: the flow of an exactly integrated linear system composes,
-so the result does not depend on the master's step size.  For any other rack
-motion the only error is the piecewise-linear (tangent) input itself: for a
-sinusoid of amplitude Y and angular frequency w the displacement error is at
-most Y (w h)^2 / 2 and the velocity error at most Y w (w h); see
-:func:`foh_error_bound`.
+is the exact solution for that input (cached per step size); the flow of
+an exactly integrated linear system composes, so splitting a step of a
+linear input does not change the result.  For a sinusoid of amplitude Y
+and angular frequency w the tangent's displacement error is at most
+Y (w h)^2 / 2 and its velocity error Y w (w h) (:func:`foh_error_bound`).
 
-Cubic rack motion (input derivatives)
--------------------------------------
-A master that knows how the rack moves within the step (FMI 2.0
-``fmi2SetRealInputDerivatives``; the FMU declares ``canInterpolateInputs``)
-passes the first and second time derivatives of ``rack_vy`` at the step
-start, the rack acceleration ``a0`` and jerk ``j0``.  The rack then moves as
-``y(tau) = y0 + v0 tau + a0 tau^2 / 2 + j0 tau^3 / 6`` and the same
-construction with the polynomial states ``y, v, a, j`` (``a' = j``,
-``j' = 0``) gives the exact step ``x+ = Phi x + Gamma_y y0 + Gamma_v v0 +
-Gamma_a a0 + Gamma_j j0``.  The displacement follows from the velocity
-polynomial, so derivatives of ``rack_y`` itself are not used.  Without
-derivatives (``a0 = j0 = 0``) this is the tangent line above.  Why it
-matters: the lightly damped steer mode amplifies the tangent's error in the
-closed loop; with Gauss-Seidel and the quadratic through the suspension's
-rack velocities the steering-torque error at 1 ms drops from ~1.2 % to
-~0.14 % (``benchmarks/accuracy_table.py``).
+Cubic column motion (input derivatives)
+---------------------------------------
+A master that sets the first and second time derivatives of
+``column_rate`` at the step start (FMI 2.0 ``fmi2SetRealInputDerivatives``;
+the FMU declares ``canInterpolateInputs``) makes the column move as
+``y(tau) = y0 + v0 tau + a0 tau^2 / 2 + j0 tau^3 / 6``; the same
+construction with the polynomial states ``y, v, a, j`` gives the exact step
+``x+ = Phi x + Gamma_y y0 + Gamma_v v0 + Gamma_a a0 + Gamma_j j0``.
+Without derivatives (``a0 = j0 = 0``) this is the tangent line above.
+Nothing depends on them: the torsion bar is soft enough for a held input.
 """
 
 from __future__ import annotations
@@ -126,31 +131,41 @@ import numpy as np
 from scipy.linalg import expm
 
 __all__ = ["SteeringParameters", "SteeringParameterError", "StateSpace", "INPUTS", "OUTPUTS",
-           "STATES", "FEEDTHROUGH_STRUCTURE", "gear_ratio", "state_space",
-           "frequency_response", "foh_error_bound", "SteeringIntegrator", "COUPLING_OUTPUTS",
-           "coupling_rows"]
+           "STATES", "FEEDTHROUGH_STRUCTURE", "gear_ratio", "state_space", "upper_state_space",
+           "frequency_response", "foh_error_bound", "SteeringIntegrator", "FULL_STATES",
+           "FULL_INPUTS", "FULL_OUTPUTS"]
 
-#: Input names, units and meaning (the FMU uses the same names).
-INPUTS = (("rack_y", "m", "rack displacement, positive towards +y (left)"),
-          ("rack_vy", "m/s", "rack velocity, positive towards +y (left)"))
+#: Inputs of the upper column (the Steering FMU), names, units and meaning:
+#: the lower-column angle below the torsion bar, from the Suspension.
+INPUTS = (("column_angle", "rad", "lower-column angle theta_c below the torsion bar, positive "
+                                  "left (the Suspension's column_angle)"),
+          ("column_rate", "rad/s", "lower-column angular velocity, positive left (the "
+                                   "Suspension's column_rate)"))
 
-#: Output names, units and meaning (the FMU uses the same names).
-OUTPUTS = (("F_rack", "N", "force of the steering system on the rack (pinion reaction + rack "
-                           "damping), positive towards +y (left)"),
-           ("steering_torque", "N.m", "torsion-bar torque k_t (theta_sw - theta_c), positive "
+#: Outputs of the upper column (the Steering FMU uses the same names).
+OUTPUTS = (("steering_torque", "N.m", "torsion-bar torque k_t (theta_sw - theta_c), positive "
                                       "left (counter-clockwise seen by the driver)"),
+           ("column_torque", "N.m", "torque on the lower column from the torsion bar and the "
+                                    "EPS assist, (1 + G) k_t (theta_sw - theta_c), positive left"),
            ("steering_wheel_angle", "rad", "steering-wheel angle, positive left (ISO 8855)"),
            ("steering_wheel_rate", "rad/s", "steering-wheel angular velocity, positive left"),
            ("steering_wheel_acceleration", "rad/s2",
             "steering-wheel angular acceleration, positive left"))
 
-STATES = ("theta_c", "theta_sw", "dtheta_c", "dtheta_sw")
+STATES = ("theta_sw", "dtheta_sw")
 
-#: Structural direct feedthrough (output -> inputs), valid for every
-#: parameter set: only the rack force sees the rack motion directly.
-FEEDTHROUGH_STRUCTURE = {"F_rack": ["rack_y", "rack_vy"], "steering_torque": [],
+#: Structural direct feedthrough of the upper column (output -> inputs),
+#: valid for every parameter set: what the torsion bar transmits.
+FEEDTHROUGH_STRUCTURE = {"steering_torque": ["column_angle"], "column_torque": ["column_angle"],
                          "steering_wheel_angle": [], "steering_wheel_rate": [],
-                         "steering_wheel_acceleration": []}
+                         "steering_wheel_acceleration": ["column_angle"]}
+
+#: The whole column driven by the rack (:func:`state_space`): states,
+#: inputs and outputs.
+FULL_STATES = ("theta_c", "theta_sw", "dtheta_c", "dtheta_sw")
+FULL_INPUTS = ("rack_y", "rack_vy")
+FULL_OUTPUTS = ("F_rack", "steering_torque", "steering_wheel_angle", "steering_wheel_rate",
+                "steering_wheel_acceleration")
 
 
 class SteeringParameterError(ValueError):
@@ -244,7 +259,8 @@ def gear_ratio(p: SteeringParameters) -> float:
 
 
 def state_space(p: SteeringParameters | None = None) -> StateSpace:
-    """The continuous state space of the column (see the module docstring).
+    """The continuous state space of the whole column driven by the rack
+    (the reference for the two halves; see the module docstring).
 
     Parameters
     ----------
@@ -254,8 +270,9 @@ def state_space(p: SteeringParameters | None = None) -> StateSpace:
     Returns
     -------
     StateSpace
-        ``A`` (4x4), ``B`` (4x2), ``C`` (5x4), ``D`` (5x2); inputs
-        ``rack_y`` [m], ``rack_vy`` [m/s]; outputs :data:`OUTPUTS`.
+        ``A`` (4x4), ``B`` (4x2), ``C`` (5x4), ``D`` (5x2); states
+        :data:`FULL_STATES`, inputs ``rack_y`` [m], ``rack_vy`` [m/s];
+        outputs :data:`FULL_OUTPUTS`.
     """
     p = SteeringParameters() if p is None else p
     g = gear_ratio(p)
@@ -280,34 +297,45 @@ def state_space(p: SteeringParameters | None = None) -> StateSpace:
                   [0.0, 0.0],
                   [0.0, 0.0],
                   B[3]])
+    return StateSpace(A, B, C, D, FULL_STATES, FULL_INPUTS, FULL_OUTPUTS)
+
+
+def upper_state_space(p: SteeringParameters | None = None) -> StateSpace:
+    """The upper column above the torsion bar, driven by the lower-column
+    angle: the Steering FMU's model.
+
+    ``(J_sw + J_h) theta_sw'' = -T_t - (c_sw + c_h) theta_sw' - k_h theta_sw``
+    with ``T_t = k_t (theta_sw - theta_c)``; outputs :data:`OUTPUTS`, the
+    column torque ``(1 + G) T_t`` among them.  Only the fields of the upper
+    column are used (wheel, hands, torsion bar, EPS gain).
+
+    Returns
+    -------
+    StateSpace
+        ``A`` (2x2), ``B`` (2x2), ``C`` (5x2), ``D`` (5x2); states
+        :data:`STATES`, inputs :data:`INPUTS` (``column_angle`` [rad],
+        ``column_rate`` [rad/s]).
+    """
+    p = SteeringParameters() if p is None else p
+    kt, a = p.torsion_bar, 1.0 + p.eps_gain
+    jw = p.wheel_inertia + p.hand_inertia
+    cw, kh = p.wheel_damping + p.hand_damping, p.hand_stiffness
+    A = np.array([[0.0, 1.0],
+                  [-(kt + kh) / jw, -cw / jw]])
+    B = np.array([[0.0, 0.0],
+                  [kt / jw, 0.0]])
+    C = np.array([[kt, 0.0],
+                  [a * kt, 0.0],
+                  [1.0, 0.0],
+                  [0.0, 1.0],
+                  A[1]])
+    D = np.array([[-kt, 0.0],
+                  [-a * kt, 0.0],
+                  [0.0, 0.0],
+                  [0.0, 0.0],
+                  B[1]])
     return StateSpace(A, B, C, D, STATES, tuple(n for n, _, _ in INPUTS),
                       tuple(n for n, _, _ in OUTPUTS))
-
-
-#: Coupling outputs, for the suspension's rack coupling: the first and
-#: second time derivatives of ``F_rack`` with the rack held, and the
-#: column's part ``C_F x`` of ``F_rack = C_F x + D_F u`` (state only, no
-#: feedthrough: the suspension adds ``D_F u`` with its own rack motion, so a
-#: master that delivers ``F_rack`` a step late, as Jacobi does, cannot make
-#: the stiff shaft act on a stale rack position).
-COUPLING_OUTPUTS = (
-    ("F_rack_rate", "N/s", "rate of the rack force with the rack held (the column's part of "
-                           "dF_rack/dt), for the suspension's rack coupling"),
-    ("F_rack_accel", "N/s2", "second time derivative of the rack force with the rack held"),
-    ("F_rack_column", "N", "column's part of the rack force, F_rack with the rack at rest in "
-                           "its centre position (F_rack = F_rack_column + dF/dy rack_y + "
-                           "dF/dv rack_vy), for the suspension's rack coupling"),
-)
-
-
-def coupling_rows(ss: StateSpace):
-    """C (3, 4) and D (3, 2) of :data:`COUPLING_OUTPUTS`: with the rack
-    inputs held, ``F = C_F x + D_F u`` has ``F' = C_F x'`` and
-    ``F'' = C_F A x'``, ``x' = A x + B u``; the column's part is ``C_F x``."""
-    cf = ss.C[0]
-    C = np.vstack([cf @ ss.A, cf @ ss.A @ ss.A, cf])
-    D = np.vstack([cf @ ss.B, cf @ ss.A @ ss.B, np.zeros(ss.B.shape[1])])
-    return C, D
 
 
 def frequency_response(p: SteeringParameters | None, f_hz) -> dict:
@@ -366,9 +394,9 @@ def foh_error_bound(f_hz, h):
 
 
 class SteeringIntegrator:
-    """Exact integration of :func:`state_space` for a rack moving as a cubic
-    over each step (the tangent line when the rack's acceleration and jerk
-    are zero).
+    """Exact integration of :func:`upper_state_space` for a lower column
+    moving as a cubic over each step (the tangent line when its angular
+    acceleration and jerk are zero).
 
     Parameters
     ----------
@@ -377,38 +405,36 @@ class SteeringIntegrator:
     Attributes
     ----------
     ss : StateSpace
-    x : ndarray, shape (4,)
-        State ``[theta_c, theta_sw, dtheta_c, dtheta_sw]`` (starts at rest,
-        straight ahead).
+    x : ndarray, shape (2,)
+        State ``[theta_sw, dtheta_sw]`` (starts at rest, straight ahead).
     """
 
     def __init__(self, p: SteeringParameters | None = None):
         self.p = SteeringParameters() if p is None else p
-        self.ss = state_space(self.p)
+        self.ss = upper_state_space(self.p)
         self.x = np.zeros(len(STATES))
         self._cache = {}
 
     def step_matrix(self, h: float) -> np.ndarray:
-        """``[Phi, Gamma_y, Gamma_v, Gamma_a, Gamma_j]`` (4x8) for step ``h``
+        """``[Phi, Gamma_y, Gamma_v, Gamma_a, Gamma_j]`` (2x6) for step ``h``
         [s], cached: ``x+ = Phi x + Gamma_y y0 + Gamma_v v0 + Gamma_a a0 +
-        Gamma_j j0`` for the rack motion ``y = y0 + v0 tau + a0 tau^2 / 2 +
-        j0 tau^3 / 6``.
+        Gamma_j j0`` for the column motion ``theta_c = y0 + v0 tau + a0
+        tau^2 / 2 + j0 tau^3 / 6``.
 
-        The rates are scaled by ``1 / w0`` (``w0`` the column's natural
-        frequency) before the matrix exponential: this balances ``A`` and
-        keeps ``expm`` accurate to ~1e-12 even for steps of many seconds
-        (unscaled: 1e-7 at 20 s)."""
+        The rate is scaled by ``1 / w0`` (``w0`` the wheel's natural
+        frequency on the torsion bar) before the matrix exponential: this
+        balances ``A`` and keeps ``expm`` accurate for steps of many
+        seconds."""
         m = self._cache.get(h)
         if m is None:
             n = self.ss.A.shape[0]
-            w0 = math.sqrt(-self.ss.A[2, 0])
-            S = np.array([1.0, 1.0, 1.0 / w0, 1.0 / w0])
+            w0 = math.sqrt(-self.ss.A[1, 0])
+            S = np.array([1.0, 1.0 / w0])
             blocks = []
-            # Phi, Gamma_y, Gamma_v from the tangent-line exponential alone
-            # (y, v unscaled), Gamma_a, Gamma_j from the cubic one (y, v, a, j
-            # scaled by w0^-k alike): for long steps (w0 h >> 1) the cubic
-            # chain's (w0 h)^3 entries cost the other blocks their accuracy
-            # in the scaling and squaring (5e-7 at 60 s instead of 1e-12).
+            # Phi, Gamma_y, Gamma_v from the tangent-line exponential alone,
+            # Gamma_a, Gamma_j from the cubic one: for long steps (w0 h >> 1)
+            # the cubic chain's (w0 h)^3 entries would cost the other blocks
+            # their accuracy in the scaling and squaring.
             for R, cols in ((np.ones(2), slice(0, n + 2)),
                             (w0 ** -np.arange(4.0), slice(n + 2, n + 4))):
                 m_poly = len(R)
@@ -428,13 +454,15 @@ class SteeringIntegrator:
 
     def advance(self, y0: float, v0: float, h: float, a0: float = 0.0,
                 j0: float = 0.0) -> np.ndarray:
-        """Integrate ``x`` over ``h`` [s] for ``y = y0 + v0 tau + a0 tau^2 / 2
-        + j0 tau^3 / 6`` (rack displacement [m], velocity [m/s],
-        acceleration [m/s^2], jerk [m/s^3] at the step start); returns it."""
+        """Integrate ``x`` over ``h`` [s] for ``theta_c = y0 + v0 tau + a0
+        tau^2 / 2 + j0 tau^3 / 6`` (column angle [rad], rate [rad/s],
+        acceleration [rad/s^2], jerk [rad/s^3] at the step start); returns
+        it."""
         m = self.step_matrix(h)
-        self.x = m[:, :4] @ self.x + m[:, 4] * y0 + m[:, 5] * v0 + m[:, 6] * a0 + m[:, 7] * j0
+        self.x = m[:, :2] @ self.x + m[:, 2] * y0 + m[:, 3] * v0 + m[:, 4] * a0 + m[:, 5] * j0
         return self.x
 
     def outputs(self, y: float, v: float) -> np.ndarray:
-        """Outputs (:data:`OUTPUTS` order) for the state and inputs ``y``, ``v``."""
+        """Outputs (:data:`OUTPUTS` order) for the state and the column angle
+        ``y`` [rad] and rate ``v`` [rad/s]."""
         return self.ss.C @ self.x + self.ss.D[:, 0] * y + self.ss.D[:, 1] * v

@@ -1,6 +1,8 @@
 """Tire FMU slave: maps the FMI variables to :mod:`.tire` and nothing more.
 
-One FMU, instantiated once per side (String parameter ``side``).  Direct
+One FMU, instantiated once per side (Integer parameter ``side``: 1 = left,
+2 = right, the one thing a user must set per instance; every other default
+is the shipped vehicle and main-job case).  Direct
 feedthrough (``FEEDTHROUGH = True``): forces are recomputed whenever an
 input is set, and ``ModelStructure/Outputs`` lists exactly the inputs each
 output depends on directly (:data:`.tire.DIRECT_DEPENDENCIES`).  Saved FMU
@@ -14,13 +16,20 @@ from ..framework.variables import Var
 from .tire import (DIRECT_DEPENDENCIES, INPUTS, OUTPUTS, PARAMETERS, SIDES, SPIN_MODES,
                    TireError, TireModel)
 
-_CHOICES = {"side": SIDES, "spin_mode": SPIN_MODES}
+_CHOICES = {"spin_mode": SPIN_MODES}
 
 
 def _parameter_vars():
     out = []
     for name, unit, start, lo, hi, excl, kind, doc in PARAMETERS:
-        if kind == "String":
+        if name == "side":
+            # An Integer, not the physics' String: FMI masters such as FMPy's
+            # SSP master cannot set String parameters.
+            out.append(Var(name, "parameter", unit,
+                           "Which wheel: 1 = left, 2 = right (sets the sign of toe, camber and "
+                           "couple terms, and which unbalance_mass_* applies)",
+                           start=1, kind="Integer", min=1, max=len(SIDES)))
+        elif kind == "String":
             out.append(Var(name, "parameter", unit, doc, start=start, kind="String",
                            choices=_CHOICES[name]))
         else:
@@ -49,7 +58,7 @@ class Tire(TableSlave):
 
     def setup(self, params):
         try:
-            self.model = TireModel(dict(params))
+            self.model = TireModel({**params, "side": SIDES[params["side"] - 1]})
         except TireError as exc:
             raise FmuInputError(str(exc)) from None
         self.state = self.model.initial_state()

@@ -150,8 +150,13 @@ PARAMETERS = (
     # vehicle key unbalance.radius_m
     ("unbalance.radius_m", "m", 0.19, 0.0, 1.0, True, "Real",
      "Radius r_u of the unbalance masses (balance-weight radius)"),
-    ("unbalance_mass", "g", 0.0, 0.0, 10000.0, False, "Real",
-     "Static unbalance mass m_u [g]"),
+    # A tire takes the static unbalance of its own side, so that one binding
+    # serves both instances and the defaults are the shipped case (40 g on
+    # the left wheel, the right one balanced).
+    ("unbalance_mass_left", "g", 40.0, 0.0, 10000.0, False, "Real",
+     "Static unbalance mass m_u [g] when this tire is on the left (side = 1)"),
+    ("unbalance_mass_right", "g", 0.0, 0.0, 10000.0, False, "Real",
+     "Static unbalance mass m_u [g] when this tire is on the right (side = 2)"),
     ("unbalance_phase", "rad", 0.0, -INF, INF, False, "Real",
      "Angle of the static unbalance at wheel angle 0, from the top, positive in the rolling "
      "direction (towards the front)"),
@@ -320,7 +325,7 @@ class TireModel:
                 f"{p['tire.wheel_load_N']!r}, tire.vertical_stiffness_N_per_m = {self.kz!r})")
         self.J = float(p["parts.wheel.inertia_kgm2[2]"]) + float(p["parts.tire.inertia_kgm2[2]"])
         r_u = float(p["unbalance.radius_m"])
-        self.mr = 1e-3 * float(p["unbalance_mass"]) * r_u              # kg m
+        self.mr = 1e-3 * float(p[f"unbalance_mass_{self.side}"]) * r_u  # kg m
         self.mcrb = (1e-3 * float(p["couple_unbalance_mass"]) * r_u
                      * float(p["couple_unbalance_spacing"]) * self.s)  # kg m^2, signed
         self.ph_u = float(p["unbalance_phase"])

@@ -20,7 +20,7 @@ BAND_HZ = (13.0, 18.0)
 ROAD_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H", "none")
 
 #: Recorded outputs of the shipped system (the monolithic model has all of them).
-_STEERING = ("F_rack", "steering_torque", "steering_wheel_angle", "steering_wheel_rate",
+_STEERING = ("steering_torque", "column_torque", "steering_wheel_angle", "steering_wheel_rate",
              "steering_wheel_acceleration")
 _TIRE = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 ACCEL = "steering.steering_wheel_acceleration"
@@ -343,8 +343,9 @@ def run(args):
 
 def _monolithic_outputs():
     from fmus.suspension.statespace import OUTPUTS as SUS_OUT
+    from fmus.suspension.steering_gear import GEAR_OUTPUTS
 
-    sus = [n for n, *_ in SUS_OUT]
+    sus = [n for n, *_ in SUS_OUT + GEAR_OUTPUTS]
     return ([f"steering.{o}" for o in _STEERING] + [f"suspension.{o}" for o in sus]
             + [f"tire_{s}.{o}" for s in ("left", "right") for o in _TIRE])
 
