@@ -2,9 +2,12 @@
 
 Steps for FMU ``X`` whose code is ``fmus/<x>/`` (physics + ``fmu.py``):
 
-1. Stage ``shimmy_fmu_<x>/`` = this framework + ``fmus/<x>`` under a package
-   name unique to the FMU, so two FMUs in one process never shadow each
-   other's modules and an installed copy of this project is never used.
+1. Stage ``shimmy_fmu_<x>_<hash>/`` = this framework + the modules of
+   ``fmus/<x>`` that its ``fmu.py`` imports, under a package name unique to
+   the FMU and to its content (a hash of the staged tree), so two FMUs, or
+   two builds of one FMU, in one process never shadow each other's modules
+   and an installed copy of this project is never used. TOML data files
+   are shipped as JSON (the FMU then reads them with the standard library).
 2. ``pythonfmu`` ``FmuBuilder.build_FMU`` with state handling and
    serialization switched on.
 3. Rewrite ``modelDescription.xml`` from the variable table: units
@@ -12,7 +15,13 @@ Steps for FMU ``X`` whose code is ``fmus/<x>/`` (physics + ``fmu.py``):
    ``ModelStructure/Outputs`` with the real ``dependencies`` and
    ``InitialUnknowns``.
 4. Replace the binary with the native loader (:mod:`.native`), which makes
-   the FMU load in hosts that have no Python in the process.
+   the FMU load in hosts that have no Python in the process. pythonfmu's
+   Windows DLL is not shipped (no input derivatives, fmi2Fatal for a bad
+   value), so ``binaries/`` holds ``linux64`` only.
+5. The GUID is a hash of the FMU's content (shipped files, the
+   modelDescription without GUID and timestamp, build options, loader source
+   and the paths baked into it): the same sources build the same GUID, and
+   the loader is compiled with it (``SHIMMY_GUID``).
 
 pythonfmu leaves out units, dependencies and InitialUnknowns, which is why
 ``fmpy validate`` flags plain pythonfmu FMUs (pythonfmu issue 193).
@@ -99,6 +108,44 @@ def _toml_to_json(path: Path):
     path.unlink()
 
 
+def _imported_modules(path: Path, pkg_root: Path):
+    """Files of the staged package that ``path`` imports (relative imports
+    and absolute imports of the package itself)."""
+    import ast
+
+    here = path.relative_to(pkg_root).with_suffix("").parts[:-1]
+    found = []
+    for node in ast.walk(ast.parse(path.read_bytes(), str(path))):
+        targets = []
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = here[:len(here) - node.level + 1]
+            mod = (*base, *(node.module.split(".") if node.module else ()))
+            targets = [mod] + [(*mod, a.name) for a in node.names]
+        for t in targets:
+            for cand in (pkg_root.joinpath(*t).with_suffix(".py"),
+                         pkg_root.joinpath(*t, "__init__.py")):
+                if cand.is_file():
+                    found.append(cand)
+    return found
+
+
+def _prune_to_imports(pkg: Path, folder: str):
+    """Drop the model folder's modules that its ``fmu.py`` never imports
+    (studies, calibration, plotting): what is not shipped cannot pull a
+    package into the FMU's run-time requirements."""
+    todo = [pkg / folder / "fmu.py", pkg / folder / "__init__.py"]
+    keep = set()
+    while todo:
+        f = todo.pop()
+        if f in keep:
+            continue
+        keep.add(f)
+        todo.extend(_imported_modules(f, pkg))
+    for f in (pkg / folder).rglob("*.py"):
+        if f not in keep:
+            f.unlink()
+
+
 def _stage(spec, root: Path, package: str):
     pkg = root / package
     pkg.mkdir()
@@ -107,6 +154,7 @@ def _stage(spec, root: Path, package: str):
     shutil.copytree(FMUS_DIR / "framework", pkg / "framework", ignore=shutil.ignore_patterns(
         "__pycache__", "*.pyc", "build.py", "native_build.py", "native", "docs.py"))
     shutil.copytree(FMUS_DIR / spec.folder, pkg / spec.folder, ignore=_IGNORE)
+    _prune_to_imports(pkg, spec.folder)
     for data in sorted((pkg / spec.folder).rglob("*.toml")):
         _toml_to_json(data)
     script = root / f"{package}_slave.py"
