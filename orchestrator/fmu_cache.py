@@ -1,34 +1,64 @@
-"""FMUs built on first use and cached, keyed by their source.
+"""FMUs built on first use and cached, keyed by their source and by the
+environment that builds them.
 
 The key hashes every file that goes into an FMU (``fmus/**``: Python, TOML,
-C), the Python version and the pythonfmu version, so an edit or an upgrade
-rebuilds and an unchanged tree reuses the FMUs.  The cache lives in
-``$SHIMMY_CACHE_DIR`` or ``$XDG_CACHE_HOME/shimmy-cosim`` (default
-``~/.cache/shimmy-cosim``); a build goes to a temporary folder renamed into
-place, so an interrupted build never leaves a half cache entry.
+C), the pythonfmu version, and the building interpreter with every path the
+FMU bakes in (``sys.executable``, ``sys.version``, libpython, base prefix,
+standard-library landmark, the site-packages holding numpy and scipy): an
+edit, an upgrade, or another interpreter or venv sharing the cache gets its
+own entry, never FMUs whose native loader points into another environment.
+Each FMU also records its build environment; an entry whose FMUs do not
+match the current one (a cache written before the key covered the
+environment, a copied cache folder) is rebuilt, not used.
+
+The cache lives in ``$SHIMMY_CACHE_DIR`` or ``$XDG_CACHE_HOME/shimmy-cosim``
+(default ``~/.cache/shimmy-cosim``); a build goes to a temporary folder
+renamed into place, so an interrupted build never leaves a half cache entry.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 
-from fmus.framework.build import FMUS_DIR, SPECS, build_all
+from fmus.framework.build import FMUS_DIR, SPECS, BuildError, build_all, build_environment
 
-__all__ = ["source_key", "cache_root", "ensure_fmus"]
+__all__ = ["source_key", "cache_root", "ensure_fmus", "current_environment"]
 
 
-def source_key():
-    """Hex digest of the FMU sources and build environment."""
+def current_environment() -> dict:
+    """What an FMU built by this process bakes in (see
+    :func:`fmus.framework.native_build.baked_environment`)."""
+    from fmus.framework.native_build import baked_environment
+
+    return baked_environment()
+
+
+def source_key(environment=None):
+    """Hex digest of the FMU sources and the build environment.
+
+    Parameters
+    ----------
+    environment : dict, optional
+        The environment to key on (default :func:`current_environment`).
+
+    Returns
+    -------
+    str
+        16 hex digits.
+    """
     import pythonfmu
 
+    env = current_environment() if environment is None else environment
     h = hashlib.sha256()
     h.update(sys.version.encode())
     h.update(getattr(pythonfmu, "__version__", "?").encode())
+    h.update(json.dumps(env, sort_keys=True).encode())
     for path in sorted(FMUS_DIR.rglob("*")):
         if path.is_file() and path.suffix in (".py", ".toml", ".c", ".h", ".json") \
                 and "__pycache__" not in path.parts:
@@ -44,20 +74,41 @@ def cache_root():
     return Path(base) / "shimmy-cosim"
 
 
+def _usable(paths, env):
+    for p in paths.values():
+        if not p.exists():
+            return False
+        try:
+            if build_environment(p) != env:
+                return False
+        except BuildError:
+            return False
+    return True
+
+
 def ensure_fmus(cache_dir=None, log=None):
     """Model name -> path of a built FMU, building them if the cache has no
-    entry for the current sources."""
+    entry for the current sources and environment (or an entry whose FMUs
+    were built in another environment)."""
+    env = current_environment()
     root = Path(cache_dir) if cache_dir else cache_root()
-    entry = root / "fmus" / source_key()
+    entry = root / "fmus" / source_key(env)
     paths = {m: entry / f"{m}.fmu" for m in SPECS}
-    if all(p.exists() for p in paths.values()):
+    if _usable(paths, env):
         return paths
     entry.parent.mkdir(parents=True, exist_ok=True)
     if log:
-        log(f"building FMUs into {entry} (first use of these sources)")
+        log(f"building FMUs into {entry} (first use of these sources in {sys.executable})")
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=entry.parent))
     try:
         build_all(tmp)
+        if entry.exists():  # stale or foreign: set aside, then replace
+            stale = Path(tempfile.mkdtemp(prefix=".stale-", dir=entry.parent))
+            try:
+                os.replace(entry, stale / "entry")
+            except OSError:
+                pass
+            shutil.rmtree(stale, ignore_errors=True)
         try:
             os.replace(tmp, entry)
         except OSError:  # another process won the race: use its entry
@@ -65,4 +116,7 @@ def ensure_fmus(cache_dir=None, log=None):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    if not _usable(paths, env):
+        raise BuildError(f"FMU cache entry {entry} does not hold FMUs built by "
+                         f"{sys.executable} after a rebuild")
     return paths

@@ -47,13 +47,15 @@ from xml.etree import ElementTree as ET
 from .variables import ANNOTATION_TOOL, UNITS
 
 __all__ = ["FmuSpec", "SPECS", "build_fmu", "build_all", "BuildError", "model_description_xml",
-           "shipped_package", "GUID_VERSION"]
+           "shipped_package", "build_environment", "GUID_VERSION", "BUILD_ENVIRONMENT"]
 
 FMUS_DIR = Path(__file__).resolve().parent.parent
 START_VALUES = "start_values.json"  # same name in slave.py
 #: Changes whenever the recipe of the content hash changes, so an old and a
 #: new build of identical sources never share a GUID by accident.
 GUID_VERSION = "shimmy-guid-1"
+#: Zip entry recording the building interpreter and the paths baked into the FMU.
+BUILD_ENVIRONMENT = "documentation/build_environment.json"
 #: The only platform folder our FMUs ship under ``binaries/``.
 LINUX_PLATFORM = "linux64"
 #: Length of the content hash in the shipped package name: 12 hex digits
@@ -172,6 +174,36 @@ def _stage(spec, root: Path, package: str):
     return script, pkg
 
 
+#: Log categories the FMU uses (pythonfmu's and the native loader's): the
+#: loader sends every error with ``logStatusError`` whatever loggingOn says.
+LOG_CATEGORIES = {
+    "logStatusWarning": "Warnings (fmi2Warning), e.g. a resource location the FMU replaced.",
+    "logStatusDiscard": "Messages with fmi2Discard status.",
+    "logStatusError": "Errors (fmi2Error): the variable, value or call at fault and why; "
+                      "sent even with loggingOn = false.",
+    "logStatusFatal": "Messages with fmi2Fatal status.",
+    "logAll": "All messages.",
+}
+
+
+def _log_categories(node):
+    """pythonfmu's ``LogCategories`` (or a new one) with every category of
+    :data:`LOG_CATEGORIES` declared, ours described."""
+    out = ET.Element("LogCategories")
+    seen = set()
+    for cat in ([] if node is None else node.findall("Category")):
+        name = cat.get("name")
+        attrs = dict(cat.attrib)
+        if name in LOG_CATEGORIES:
+            attrs["description"] = LOG_CATEGORIES[name]
+        ET.SubElement(out, "Category", attrs)
+        seen.add(name)
+    for name, text in LOG_CATEGORIES.items():
+        if name not in seen:
+            ET.SubElement(out, "Category", name=name, description=text)
+    return out
+
+
 def _fmt_start(var):
     if var.kind == "Boolean":
         return "true" if var.start else "false"
@@ -228,10 +260,10 @@ def model_description_xml(old_xml: bytes, variables, dependencies,
         if offset != 0.0:
             attrs["offset"] = repr(offset)
         ET.SubElement(el, "BaseUnit", attrs)
-    for tag in ("LogCategories", "DefaultExperiment"):
-        node = old.find(tag)
-        if node is not None:
-            root.append(node)
+    root.append(_log_categories(old.find("LogCategories")))
+    node = old.find("DefaultExperiment")
+    if node is not None:
+        root.append(node)
     mv = ET.SubElement(root, "ModelVariables")
     index = {}
     for i, v in enumerate(variables):
@@ -294,6 +326,22 @@ def shipped_package(fmu_path) -> str:
     if not module.endswith("_slave"):
         raise BuildError(f"{fmu_path}: slave module {module!r} was not written by build_fmu")
     return module[:-len("_slave")]
+
+
+def build_environment(fmu_path) -> dict:
+    """The building interpreter and baked paths recorded in a built FMU
+    (:func:`.native_build.baked_environment` of its build).
+
+    Raises
+    ------
+    BuildError
+        The FMU has no (readable) record.
+    """
+    try:
+        with zipfile.ZipFile(fmu_path) as z:
+            return json.loads(z.read(BUILD_ENVIRONMENT))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+        raise BuildError(f"{fmu_path}: no build environment record ({exc})") from exc
 
 
 def _tree_digest(root: Path) -> str:
@@ -436,6 +484,11 @@ def build_fmu(model: str, out_dir, native_loader=True, start_values=None) -> Pat
         readme = FMUS_DIR / spec.folder / "README.md"
         if readme.exists():
             entries["documentation/README.md"] = readme.read_bytes()
+        from .native_build import baked_environment
+        # Which interpreter and paths this FMU belongs to (the FMU cache
+        # refuses an FMU of another environment).
+        entries[BUILD_ENVIRONMENT] = json.dumps(baked_environment(), indent=1,
+                                                sort_keys=True).encode()
         options = {"build": _BUILD_OPTIONS, "native_loader": bool(native_loader)}
         loader = None
         if native_loader:
