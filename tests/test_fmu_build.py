@@ -1,9 +1,12 @@
 """Build machinery: unique shipped packages, start values from a vehicle
 file, generated READMEs up to date."""
 
+import shutil
+import subprocess
 import sys
 import zipfile
 
+import fmpy
 import pytest
 
 from fmu_helpers import Session
@@ -97,3 +100,53 @@ def test_evaluation_point_is_declared_once_and_checked():
         kw.update(bad)
         with pytest.raises(ValueError, match="evaluation_point"):
             Var(**kw)
+
+
+def _dynamic_symbols(data, tmp_path):
+    lib = tmp_path / "lib.so"
+    lib.write_bytes(data)
+    nm = shutil.which("nm")
+    if nm is None:
+        pytest.skip("nm (binutils) is not installed")
+    r = subprocess.run([nm, "-D", "--defined-only", str(lib)], capture_output=True, text=True,
+                       check=True)
+    return {ln.split()[-1] for ln in r.stdout.splitlines() if ln.strip()}
+
+
+def _capabilities(path):
+    md = fmpy.read_model_description(str(path))
+    return md.coSimulation.modelIdentifier, md.coSimulation.canInterpolateInputs
+
+
+def test_only_linux64_binaries_and_only_capabilities_they_implement(fmu_paths, tmp_path):
+    """No binaries/win64 (pythonfmu's DLL answers fmi2SetRealInputDerivatives
+    with an error and every bad value with fmi2Fatal), and
+    canInterpolateInputs only where the shipped binary is our loader, which
+    implements input derivatives."""
+    declared = 0
+    for model, path in fmu_paths.items():
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+            platforms = {n.split("/")[1] for n in names if n.startswith("binaries/")}
+            assert platforms == {"linux64"}, (model, platforms)
+            model_id, interpolates = _capabilities(path)
+            if interpolates:
+                declared += 1
+                syms = _dynamic_symbols(z.read(f"binaries/linux64/{model_id}.so"), tmp_path)
+                assert {"fmi2SetRealInputDerivatives", "shimmy_fmu_input_derivative"} <= syms
+                assert f"binaries/linux64/{model_id}_pythonfmu.so" in names
+    interpolating = [m for m in fmu_paths if SPECS[m].slave_class().INTERPOLATE_INPUTS]
+    assert declared == len(interpolating), interpolating
+
+
+def test_without_the_loader_no_input_derivatives_are_declared(tmp_path):
+    interpolating = [m for m in SPECS if SPECS[m].slave_class().INTERPOLATE_INPUTS]
+    if not interpolating:
+        pytest.skip("no FMU reads input derivatives")
+    path = build_fmu(interpolating[0], tmp_path, native_loader=False)
+    model_id, interpolates = _capabilities(path)
+    assert not interpolates
+    with zipfile.ZipFile(path) as z:
+        assert {n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")} == {"linux64"}
+        syms = _dynamic_symbols(z.read(f"binaries/linux64/{model_id}.so"), tmp_path)
+    assert "shimmy_fmu_input_derivative" not in syms  # pythonfmu's own binary
