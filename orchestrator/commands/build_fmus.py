@@ -1,5 +1,5 @@
-"""``shimmy build-fmus``: build the four FMUs (Suspension, Tire, Road,
-Steering) with pythonfmu, completed modelDescription and native loader."""
+"""``shimmy build-fmus``: build the FMUs (Suspension, Tire, Road, Steering,
+Excitation) with pythonfmu, completed modelDescription and native loader."""
 
 from __future__ import annotations
 
@@ -8,16 +8,19 @@ from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, p
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "build-fmus", help="build Suspension.fmu, Tire.fmu, Road.fmu and Steering.fmu",
+        "build-fmus", help="build Suspension.fmu, Tire.fmu, Road.fmu, Steering.fmu and "
+                           "Excitation.fmu",
         description="Build the FMI 2.0 co-simulation FMUs into --out (with --vehicle, its "
                     "values become the parameters' start values). Each FMU ships its "
-                    "own copy of the physics under a package name unique to it, a "
-                    "completed modelDescription (units, dependencies, initial unknowns) "
-                    "and a native loader so that hosts without Python in the process "
-                    "can load it. Needs a C compiler (cc) on this machine.")
+                    "own copy of the physics under a package name unique to it and to its "
+                    "content, a GUID that is a hash of that content, a completed "
+                    "modelDescription (units, dependencies, initial unknowns) and a "
+                    "native loader so that hosts without Python in the process can load "
+                    "it (Linux x86_64 only: no Windows binary). Needs a C compiler (cc) "
+                    "on this machine.")
     p.add_argument("--out", metavar="DIR", default="out/fmus", help="output folder (default out/fmus)")
     p.add_argument("--only", metavar="MODEL", nargs="+", default=None,
-                   help="build only these (Suspension, Tire, Road, Steering)")
+                   help="build only these (Suspension, Tire, Road, Steering, Excitation)")
     p.add_argument("--no-native-loader", action="store_true",
                    help="keep pythonfmu's plain binary (works only inside Python hosts)")
     add_vehicle_option(p)
