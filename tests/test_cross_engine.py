@@ -4,9 +4,7 @@ orchestrator's ``--algorithm jacobi --extrapolation none`` run of the same
 SSP at the same step (libcosim's fixed-step algorithm is that Jacobi scheme).
 
 At the shipped default step, 1 ms, over 2 s: plain Jacobi of the shipped
-system is stable since the Suspension takes the Steering's state-only
-column force (``rack_coupling_column_force``); before, both engines
-diverged within 0.1-0.5 s at 1 ms and the check had to run at 0.1 ms."""
+system is stable on the FMUs' own coupling (the cut at the torsion bar)."""
 
 from pathlib import Path
 
@@ -67,8 +65,10 @@ def _deviation(ours, theirs, name):
 
 def test_libcosim_equals_orchestrator_jacobi(ssp, tmp_path):
     system = read_system(ssp, extract_dir=tmp_path)
-    res = master.simulate(system, algorithm="jacobi", extrapolation="none",
-                          outputs=["steering.steering_torque"])
+    # Recorded as read after doStep, as libcosim's observer reads them: the
+    # torsion-bar torque depends directly on the column angle.
+    res = master.Master(system, algorithm="jacobi", extrapolation="none",
+                        outputs=["steering.steering_torque"], consistent_outputs=False).run()
     ours = np.asarray(res["steering.steering_torque"])
     assert len(ours) == N + 1 and res.time[-1] == pytest.approx(N * H)
     theirs = _libcosim(ssp, ["steering.steering_torque"])[:, 0]
@@ -76,10 +76,12 @@ def test_libcosim_equals_orchestrator_jacobi(ssp, tmp_path):
     assert np.all(np.isfinite(ours)) and np.max(np.abs(ours)) < 1e3  # bounded [N m]
     err = _deviation(ours, theirs, "steering_torque")
     print(f"libcosim vs orchestrator jacobi: max relative deviation {err:.2e}")
-    assert err <= 1e-6, f"max relative deviation {err:.2e}"
+    # Both engines run the same arithmetic on the same FMUs; only the order
+    # of float operations inside the engines may differ.
+    assert err <= 1e-9, f"max relative deviation {err:.2e}"
 
 
-FEEDTHROUGH = ["suspension.tie_rod_force_left", "tire_left.Fx", "steering.F_rack"]
+FEEDTHROUGH = ["suspension.tie_rod_force_left", "tire_left.Fx", "steering.column_torque"]
 
 
 def test_libcosim_observer_equals_outputs_as_read(ssp, tmp_path):
