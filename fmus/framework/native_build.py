@@ -30,7 +30,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 __all__ = ["LoaderBuild", "loader_entries", "config_header", "host_requirements", "baked_environment",
-           "build_loader", "REQUIRED_MODULES", "INNER_SUFFIX", "NATIVE_DIR"]
+           "build_loader", "variable_table", "REQUIRED_MODULES", "INNER_SUFFIX", "NATIVE_DIR"]
 
 NATIVE_DIR = Path(__file__).resolve().parent / "native"
 PLATFORM_DIR = "binaries/linux64"
@@ -164,8 +164,53 @@ def config_header(cfg: dict) -> str:
     if cfg.get("guid"):
         # The loader refuses an fmi2Instantiate whose GUID is not this one.
         lines.append(f"#define SHIMMY_GUID {q(cfg['guid'])}")
+    if cfg.get("variables"):
+        lines.append(_variables_define(cfg["variables"]))
     lines.append("")
     return "\n".join(lines)
+
+
+_VARIABLE_TYPES = {"Real": "R", "Integer": "I", "Boolean": "B", "String": "S"}
+_CAUSALITIES = {"parameter": "p", "calculatedParameter": "c", "input": "i", "output": "o",
+                "local": "l", "independent": "x"}
+
+
+def variable_table(md_xml: bytes) -> list:
+    """``[vr, type, causality, settable, name]`` of every variable of a
+    modelDescription, sorted by value reference: the loader checks every
+    get/set against it before pythonfmu sees the call.
+
+    Type and causality are the one-letter codes of ``loader.c``; settable:
+    a parameter or input that is not constant (FMI 2.0 defaults: causality
+    local, variability continuous).
+
+    Raises
+    ------
+    BuildError
+        A variable without a known type, or a value reference used twice.
+    """
+    table = []
+    for sv in ET.fromstring(md_xml).iter("ScalarVariable"):
+        kind = next((_VARIABLE_TYPES[el.tag] for el in sv if el.tag in _VARIABLE_TYPES), None)
+        causality = sv.get("causality", "local")
+        if kind is None or causality not in _CAUSALITIES:
+            raise _error(f"native loader: variable {sv.get('name')!r} has no FMI 2.0 type "
+                         f"or causality {causality!r} is unknown")
+        settable = causality in ("parameter", "input") and sv.get("variability") != "constant"
+        table.append([int(sv.get("valueReference")), kind, _CAUSALITIES[causality],
+                      int(settable), sv.get("name")])
+    table.sort()
+    vrs = [row[0] for row in table]
+    if len(set(vrs)) != len(vrs):
+        raise _error("native loader: a value reference is used by two variables "
+                     "(aliases are not supported)")
+    return table
+
+
+def _variables_define(table) -> str:
+    rows = "".join(f"{{{vr}u, '{kind}', '{caus}', {settable}, {_c_string(name)}}}, "
+                   for vr, kind, caus, settable, name in table)
+    return f"#define SHIMMY_VARIABLES {rows}"
 
 
 def _compiler():
@@ -275,7 +320,8 @@ class LoaderBuild:
     def __init__(self, raw_fmu, model):
         raw_fmu = Path(raw_fmu)
         with zipfile.ZipFile(raw_fmu) as z:
-            model_id = _model_identifier(z.read("modelDescription.xml"), model)
+            md = z.read("modelDescription.xml")
+            model_id = _model_identifier(md, model)
             self.arc = f"{PLATFORM_DIR}/{model_id}.so"
             try:
                 original = z.read(self.arc)
@@ -285,6 +331,7 @@ class LoaderBuild:
             raise _error(f"native loader: {self.arc} in {raw_fmu.name} is not pythonfmu's binary")
         self.model_id = model_id
         self.cfg = host_requirements(model_id)
+        self.cfg["variables"] = variable_table(md)
         #: zip entries added next to the loader (name -> bytes)
         self.files = {f"{PLATFORM_DIR}/{self.cfg['inner_lib']}": original,
                       "documentation/host_requirements.txt":

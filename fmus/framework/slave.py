@@ -29,11 +29,28 @@ value, a parameter, an unknown reference), so errors and their messages are
 unchanged.  What remains per FMI call is pythonfmu's C++/Python boundary
 (a few microseconds; see ``benchmarks/run.py``).
 
+Host safety (FMI 2.0: a caller's mistake is fmi2Error, never fmi2Fatal).
+pythonfmu 0.7 turns any Python exception into fmi2Fatal and releases the
+instance's Python objects, so no exception may reach it: every FMI entry
+point (also those a subclass overrides, wrapped by ``__init_subclass__``)
+catches everything, reports it through the native loader and returns a
+value pythonfmu can use.  The slave also checks what only it knows: time
+continuity (``currentCommunicationPoint`` equals the end of the last step,
+within ``TIME_RTOL``), the FMI call order (no step before
+exitInitializationMode or after fmi2Terminate), finite step sizes, and the
+contents of restored or deserialized states.  A failed ``doStep`` (an
+exception in the physics, or a non-finite state or output) puts the state
+and outputs back as they were before the step: the master may retry with a
+smaller step or other inputs.  It returns fmi2Error, not fmi2Discard:
+fmi2Discard means "only part of the step was done" (the master would ask
+fmi2GetRealStatus for the time reached), and nothing was done here.
+
 Shipped inside every FMU: imports the standard library, numpy and pythonfmu.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -46,7 +63,22 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from .variables import FmuInputError, check_table
 
-__all__ = ["TableSlave", "FmuInputError"]
+__all__ = ["TableSlave", "FmuInputError", "FmuStateError", "FmuCallError", "TIME_RTOL"]
+
+#: Relative tolerance of the time check: ``currentCommunicationPoint`` may
+#: differ from the end of the last step by ``TIME_RTOL * max(1, |t|)``.  A
+#: master computing ``t0 + n * h`` and one summing ``t += h`` (FMPy's SSP
+#: master) differ by rounding, about ``n`` ulps: 1e-9 accepts both for 1e6
+#: steps and still rejects any real jump back or forward.
+TIME_RTOL = 1e-9
+
+
+class FmuStateError(FmuInputError):
+    """A restored or deserialized FMU state is not one of this FMU."""
+
+
+class FmuCallError(FmuInputError):
+    """An FMI call that is not allowed now (FMI 2.0 call sequence, time)."""
 
 _KIND = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 
@@ -88,8 +120,9 @@ def _loader_function(slave, name, restype, argtypes):
 
 
 def _error_channel(slave):
-    """``shimmy_fmu_report_error`` of the native loader, or None."""
-    return _loader_function(slave, "shimmy_fmu_report_error", None, [])
+    """``shimmy_fmu_report_error(message)`` of the native loader, or None."""
+    import ctypes
+    return _loader_function(slave, "shimmy_fmu_report_error", None, [ctypes.c_char_p])
 
 
 def _derivative_channel(slave):
@@ -116,6 +149,65 @@ def _start_overrides(cls):
     return {k: table[k].check(v) for k, v in data.items() if k in table}
 
 
+class _State(dict):
+    """An FMU state made by this slave (``_get_fmu_state`` or a checked
+    deserialization): restored without checking it again."""
+
+
+def _getter_default(kind):
+    return lambda args: [kind] * len(args[0])
+
+
+#: Entry points pythonfmu calls on a slave -> what to hand back to pythonfmu
+#: after an error (it reads a getter's result for every value reference,
+#: and turns False from do_step into fmi2Discard, so True: the loader makes
+#: the call fmi2Error).
+_ENTRY_POINTS = {
+    "setup_experiment": lambda args: None,
+    "enter_initialization_mode": lambda args: None,
+    "exit_initialization_mode": lambda args: None,
+    "terminate": lambda args: None,
+    "do_step": lambda args: True,
+    "get_real": _getter_default(0.0),
+    "get_integer": _getter_default(0),
+    "get_boolean": _getter_default(False),
+    "get_string": _getter_default(""),
+    "set_real": lambda args: None,
+    "set_integer": lambda args: None,
+    "set_boolean": lambda args: None,
+    "set_string": lambda args: None,
+    "_get_fmu_state": lambda args: None,
+    "_set_fmu_state": lambda args: None,
+}
+
+
+def _entry(name, func):
+    """``func`` as an FMI entry point: an exception becomes fmi2Error (see
+    :meth:`TableSlave._failure`).  A call from another entry point (a
+    subclass's ``super()`` call) is not caught here, so the outermost entry
+    point reports it once and the subclass's code after it does not run."""
+    default = _ENTRY_POINTS[name]
+    before = "_begin_experiment" if name == "setup_experiment" else None
+
+    @functools.wraps(func)
+    def entry(self, *args):
+        if self._entry_depth:
+            return func(self, *args)
+        self._entry_depth = 1
+        try:
+            if before:
+                getattr(self, before)(*args)
+            return func(self, *args)
+        except Exception as exc:  # noqa: BLE001 - every failure -> fmi2Error, logged
+            self._failure(exc)
+            return default(args)
+        finally:
+            self._entry_depth = 0
+
+    entry._shimmy_entry = True
+    return entry
+
+
 class TableSlave(Fmi2Slave):
     """pythonfmu slave driven by a declarative variable table."""
 
@@ -129,6 +221,17 @@ class TableSlave(Fmi2Slave):
     #: True: the FMU declares ``canInterpolateInputs`` and its ``advance``
     #: reads the master's input derivatives with :meth:`input_derivative`.
     INTERPOLATE_INPUTS = False
+    _entry_depth = 0
+    #: the loader's error channel for class-level calls (state bytes), set
+    #: by the first instance
+    _class_report = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        for name in _ENTRY_POINTS:
+            func = cls.__dict__.get(name)
+            if func is not None and not getattr(func, "_shimmy_entry", False):
+                setattr(cls, name, _entry(name, func))
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -140,10 +243,19 @@ class TableSlave(Fmi2Slave):
         self.inputs = [v.name for v in self.VARIABLES if v.causality == "input"]
         self.outputs = [v.name for v in self.VARIABLES if v.causality == "output"]
         self.parameters = [v.name for v in self.VARIABLES if v.causality == "parameter"]
+        # what compute_outputs and advance write: restored after a failure
+        self._computed = [v.name for v in self.VARIABLES if v.causality in ("output", "local")]
+        self._real_outputs = [v.name for v in self.VARIABLES
+                              if v.causality == "output" and v.kind == "Real"]
         self.initialized = False
+        self.terminated = False
         self.failed = None
+        self._time = None  # end of the last step (start time before the first)
         self._setup_params = None
         self._der_read = None
+        report = _error_channel(self)
+        if report is not None:
+            type(self)._class_report = report
         for v in self.VARIABLES:
             self.register_variable(_KIND[v.kind](
                 v.name, causality=getattr(Fmi2Causality, v.causality),
@@ -174,6 +286,9 @@ class TableSlave(Fmi2Slave):
     # ---------------------------------------------------------- helpers
     def _set(self, name, value):
         var = self.table[name]
+        if self.terminated:
+            raise FmuCallError(f"{name} cannot be set after fmi2Terminate (FMI 2.0: only "
+                               "getters, fmi2Reset and fmi2FreeInstance)")
         if var.causality == "output":
             raise FmuInputError(f"{name} is an output and cannot be set")
         if self.initialized and var.causality == "parameter" and var.fmi_variability == "fixed":
@@ -207,8 +322,13 @@ class TableSlave(Fmi2Slave):
         return self._der_read(name, order)
 
     def fail(self, message):
-        """Log ``message`` as an error; the FMI call then returns fmi2Error."""
-        self.log(message, Fmi2Status.error)
+        """Make the running FMI call return fmi2Error with ``message`` logged.
+
+        Raises
+        ------
+        FmuInputError
+            Always (the entry point catches and reports it).
+        """
         self.failed = message
         raise FmuInputError(message)
 
@@ -220,41 +340,107 @@ class TableSlave(Fmi2Slave):
             return None
 
     def _failure(self, exc):
-        """Log ``exc`` and make the current FMI call return fmi2Error (the
-        native loader's channel); without the loader, re-raise it."""
+        """Report ``exc``: the current FMI call returns fmi2Error.
+
+        With the native loader the message goes to the host's logger
+        whatever loggingOn says (category logStatusError).  Without it
+        (plain pythonfmu binary) it is logged through pythonfmu and
+        re-raised: the call returns fmi2Fatal."""
         msg = str(exc) if isinstance(exc, FmuInputError) else f"{type(exc).__name__}: {exc}"
-        if self.failed != str(exc):
-            self.log(f"{self.instance_name}: {msg}", Fmi2Status.error)
+        msg = f"{self.instance_name}: {msg}"
         report = _error_channel(self)
         if report is not None:
-            # The native loader returns fmi2Error for this call; the
-            # instance stays usable (reset, terminate, free).
-            report()
+            report(msg.encode("utf-8", "replace"))
             return
-        # No loader (plain pythonfmu binary): the exception becomes
-        # fmi2Fatal, after which pythonfmu has dropped its references.
+        self.log(msg, Fmi2Status.error)
+        # pythonfmu drops its references on the exception: keep them alive
         _PYTHONFMU_KEEPALIVE.append((self, type(self), self._get_log_queue()))
         raise exc
 
+    @classmethod
+    def _class_failure(cls, exc):
+        """:meth:`_failure` for calls pythonfmu makes on the class."""
+        msg = f"{cls.__name__}: {exc}"
+        if cls._class_report is None:
+            raise exc
+        cls._class_report(msg.encode("utf-8", "replace"))
+
+    def _save(self):
+        """What a failed step or refresh puts back: the state arrays and the
+        computed values (outputs, locals)."""
+        arrays = {}
+        for name in self.state_arrays:
+            x = getattr(self, name, None)
+            arrays[name] = x.copy() if isinstance(x, (np.ndarray, list, dict)) else x
+        vals = self.values
+        return arrays, [vals[n] for n in self._computed], self._stale
+
+    def _restore(self, saved):
+        arrays, computed, stale = saved
+        for name, x in arrays.items():
+            setattr(self, name, x)
+        self.values.update(zip(self._computed, computed))
+        self._stale = stale
+
+    def _check_finite(self, when):
+        """Raise if an output or state array is not finite."""
+        vals = self.values
+        if not math.isfinite(sum(map(vals.__getitem__, self._real_outputs))):
+            for name in self._real_outputs:  # find it (a finite sum can overflow)
+                if not math.isfinite(vals[name]):
+                    raise FmuInputError(f"output {name} would become {vals[name]!r} {when} "
+                                        "(unstable step or invalid inputs)")
+        for name in self.state_arrays:
+            x = getattr(self, name, None)
+            if isinstance(x, np.ndarray) and x.dtype.kind in "fc":
+                bad = not np.isfinite(x).all()
+            elif isinstance(x, float):
+                bad = not math.isfinite(x)
+            else:
+                continue
+            if bad:
+                raise FmuInputError(f"the state {name} would become non-finite {when} "
+                                    "(unstable step or invalid inputs)")
+
     def _refresh(self):
-        """Outputs from the current inputs (FEEDTHROUGH, after a set)."""
+        """Outputs from the current inputs (FEEDTHROUGH, after a set).  Non-
+        finite outputs are an error; the previous ones are kept and the next
+        read tries again."""
+        saved = self._save()
+        try:
+            self.compute_outputs()
+            self._check_finite("from the inputs set")
+        except Exception:
+            self._restore(saved)
+            raise
         self._stale = False
-        self._guard(self.compute_outputs)
+
+    def _begin_experiment(self, start_time, stop_time=None, tolerance=None):
+        """Bookkeeping of fmi2SetupExperiment, before the slave's own
+        ``setup_experiment`` runs."""
+        if self.initialized or self.terminated:
+            raise FmuCallError("fmi2SetupExperiment after exitInitializationMode: FMI 2.0 "
+                               "allows it only before fmi2EnterInitializationMode (use "
+                               "fmi2Reset first)")
+        if not math.isfinite(start_time):
+            raise FmuCallError(f"fmi2SetupExperiment: startTime {start_time!r} is not finite")
+        self._time = float(start_time)
 
     # ------------------------------------------------ FMI entry points
     def set_real(self, vrs, values):
         spec, vals = self._real_inputs, self.values
         try:
-            for vr, x in zip(vrs, values):
-                name, lo, hi = spec[vr]
-                if lo <= x <= hi:
-                    vals[name] = float(x)
+            if not self.terminated:
+                for vr, x in zip(vrs, values):
+                    name, lo, hi = spec[vr]
+                    if lo <= x <= hi:
+                        vals[name] = float(x)
+                    else:
+                        break
                 else:
-                    break
-            else:
-                if self.FEEDTHROUGH and self.initialized:
-                    self._stale = True
-                return
+                    if self.FEEDTHROUGH and self.initialized:
+                        self._stale = True
+                    return
         except (KeyError, TypeError):
             pass
         # Not a plain in-range Real input: the checked path (it sets the
@@ -264,13 +450,17 @@ class TableSlave(Fmi2Slave):
             self._stale = True
 
     def get_real(self, vrs):
-        if self._stale:
-            self._refresh()
-        vals, names = self.values, self._real_names
         try:
-            return [vals[names[vr]] for vr in vrs]
-        except KeyError:
-            return super().get_real(vrs)  # raises for a non-Real reference
+            if self._stale:
+                self._refresh()
+            vals, names = self.values, self._real_names
+            try:
+                return [vals[names[vr]] for vr in vrs]
+            except KeyError:
+                return super().get_real(vrs)  # raises for a non-Real reference
+        except Exception as exc:  # noqa: BLE001 - every failure -> fmi2Error, logged
+            self._failure(exc)
+            return [0.0] * len(vrs)
 
     def get_integer(self, vrs):
         if self._stale:
@@ -288,57 +478,81 @@ class TableSlave(Fmi2Slave):
         return super().get_string(vrs)
 
     def set_integer(self, vrs, values):
-        self._guard(super().set_integer, vrs, values)
+        super().set_integer(vrs, values)
         if self.FEEDTHROUGH and self.initialized:
             self._stale = True
 
     def set_string(self, vrs, values):
-        self._guard(super().set_string, vrs, values)
+        super().set_string(vrs, values)
         if self.FEEDTHROUGH and self.initialized:
             self._stale = True
 
     def set_boolean(self, vrs, values):
-        self._guard(super().set_boolean, vrs, values)
+        super().set_boolean(vrs, values)
         if self.FEEDTHROUGH and self.initialized:
             self._stale = True
 
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        pass  # the bookkeeping is _begin_experiment, also for overrides
+
+    def enter_initialization_mode(self):
+        if self.initialized or self.terminated:
+            raise FmuCallError("fmi2EnterInitializationMode: the instance is initialized "
+                               "already (use fmi2Reset first)")
+
     def exit_initialization_mode(self):
-        def init():
-            for v in self.VARIABLES:  # start values may also be out of range
-                if v.causality != "output":
-                    self.values[v.name] = v.check(self.values[v.name])
-            self._do_setup({n: self.values[n] for n in self.parameters})
-            self.initialized = True
-            self._stale = False
-            self.compute_outputs()
-        self._guard(init)
+        if self.initialized or self.terminated:
+            raise FmuCallError("fmi2ExitInitializationMode: the instance is initialized "
+                               "already (use fmi2Reset first)")
+        for v in self.VARIABLES:  # start values may also be out of range
+            if v.causality != "output":
+                self.values[v.name] = v.check(self.values[v.name])
+        self._do_setup({n: self.values[n] for n in self.parameters})
+        self.initialized = True
+        self._stale = False
+        self.compute_outputs()
+
+    def terminate(self):
+        self.terminated = True
 
     def do_step(self, current_time, step_size):
+        if self.terminated:
+            raise FmuCallError("fmi2DoStep after fmi2Terminate (only getters, fmi2Reset and "
+                               "fmi2FreeInstance are allowed)")
+        if not self.initialized:
+            raise FmuCallError("fmi2DoStep before exitInitializationMode")
+        if not (step_size > 0.0 and step_size < math.inf):  # also rejects NaN
+            raise FmuCallError(f"step size {step_size!r} must be > 0 and finite")
+        if not math.isfinite(current_time):
+            raise FmuCallError(f"currentCommunicationPoint {current_time!r} is not finite")
+        t = self._time
+        if t is not None and abs(current_time - t) > TIME_RTOL * max(1.0, abs(t)):
+            raise FmuCallError(
+                f"fmi2DoStep at t = {current_time!r} s, but this instance is at t = {t!r} s: "
+                "currentCommunicationPoint must be the end of the previous step (to go back, "
+                "restore a state saved there with fmi2SetFMUstate)")
+        saved = self._save()
         try:
-            if not self.initialized:
-                raise FmuInputError("doStep called before exitInitializationMode")
-            if not (step_size > 0.0 and step_size < math.inf):  # also rejects NaN
-                raise FmuInputError(f"step size {step_size!r} must be > 0")
             self.advance(current_time, step_size)
             # the outputs after the step, from the inputs held over it
             self._stale = False
             self.compute_outputs()
-            vals = self.values
-            if not math.isfinite(sum(map(vals.__getitem__, self.outputs))):
-                for name in self.outputs:  # find it (a finite sum can overflow)
-                    if not math.isfinite(vals[name]):
-                        raise FmuInputError(
-                            f"output {name} became {vals[name]!r} at t = "
-                            f"{current_time + step_size!r} s (unstable or invalid inputs)")
-        except Exception as exc:  # noqa: BLE001 - every failure -> fmi2Error, logged
-            self._failure(exc)
+            self._check_finite(f"at t = {current_time + step_size!r} s")
+        except Exception as exc:
+            self._restore(saved)
+            raise FmuInputError(f"doStep from t = {current_time!r} s with h = {step_size!r} s "
+                                f"failed, the state is kept as it was before the step: "
+                                f"{exc if isinstance(exc, FmuInputError) else repr(exc)}"
+                                ) from exc
+        self._time = current_time + step_size
         return True
 
     # --------------------------------------------------------- state
     def _get_fmu_state(self):
         if self._stale:
             self._refresh()
-        state = {"values": dict(self.values), "initialized": self.initialized}
+        state = _State(values=dict(self.values), initialized=self.initialized,
+                       time=self._time, terminated=self.terminated)
         arrays = {}
         for name in self.state_arrays:
             x = getattr(self, name)
@@ -347,17 +561,93 @@ class TableSlave(Fmi2Slave):
         return state
 
     def _set_fmu_state(self, state):
-        self.values = dict(state["values"])
-        params = {n: self.values[n] for n in self.parameters}
-        if state["initialized"] and params != self._setup_params:
-            # The state was taken with other parameters (or before this
-            # instance was initialized): rebuild the physics first.
-            self._do_setup(params)
-        for name, x in state["arrays"].items():
-            old = getattr(self, name, None)
-            setattr(self, name, np.array(x, dtype=float) if isinstance(old, np.ndarray) else x)
+        if type(state) is not _State:
+            state = self._checked_state(state)
+        saved = (self.values, self._save(), self.initialized, self._time, self.terminated)
+        try:
+            self.values = dict(state["values"])
+            params = {n: self.values[n] for n in self.parameters}
+            if state["initialized"] and params != self._setup_params:
+                # The state was taken with other parameters (or before this
+                # instance was initialized): rebuild the physics first.
+                self._do_setup(params)
+            for name, x in state["arrays"].items():
+                old = getattr(self, name, None)
+                setattr(self, name,
+                        np.array(x, dtype=float) if isinstance(old, np.ndarray) else x)
+        except Exception:
+            self.values = saved[0]
+            self._restore(saved[1])
+            raise
         self.initialized = state["initialized"]
+        self._time = state.get("time")
+        self.terminated = state.get("terminated", False)
         self._stale = False  # the saved outputs were consistent with the saved inputs
+
+    @classmethod
+    def _checked_state(cls, state):
+        """``state`` (decoded JSON, or any object a host passed) as a
+        :class:`_State` of this FMU.
+
+        Raises
+        ------
+        FmuStateError
+            Not the structure, variables, values or state arrays of this FMU.
+        """
+        if not isinstance(state, dict) or not {"values", "initialized", "arrays"} <= set(state) \
+                or not set(state) <= {"values", "initialized", "arrays", "time", "terminated"}:
+            raise FmuStateError("not an FMU state of this FMU (wrong structure)")
+        values, arrays = state["values"], state["arrays"]
+        names = {v.name for v in cls.VARIABLES}
+        if not isinstance(values, dict) or set(values) != names:
+            raise FmuStateError("not an FMU state of this FMU (other variables)")
+        if not isinstance(state["initialized"], bool) \
+                or not isinstance(state.get("terminated", False), bool):
+            raise FmuStateError("not an FMU state of this FMU (flags)")
+        t = state.get("time")
+        if t is not None and (isinstance(t, bool) or not isinstance(t, (int, float))
+                              or not math.isfinite(t)):
+            raise FmuStateError(f"FMU state with time {t!r}")
+        checked = {}
+        for v in cls.VARIABLES:
+            x = values[v.name]
+            if v.causality in ("parameter", "input"):
+                checked[v.name] = v.check(x)
+            elif v.kind == "Real" and (isinstance(x, bool) or not isinstance(x, (int, float))
+                                       or not math.isfinite(x)):
+                raise FmuStateError(f"FMU state with {v.name} = {x!r}")
+            else:
+                checked[v.name] = float(x) if v.kind == "Real" else x
+        if not isinstance(arrays, dict) or set(arrays) != set(cls.state_arrays):
+            raise FmuStateError("not an FMU state of this FMU (other state arrays)")
+        for name, x in arrays.items():
+            if x is None or isinstance(x, (int, float)) and not isinstance(x, bool):
+                continue
+            try:
+                a = np.array(x, dtype=float)
+            except (TypeError, ValueError):
+                raise FmuStateError(f"FMU state with state array {name} not numeric") from None
+            if not np.isfinite(a).all():
+                raise FmuStateError(f"FMU state with a non-finite state array {name}")
+        return _State(values=checked, initialized=state["initialized"], arrays=dict(arrays),
+                      time=None if t is None else float(t),
+                      terminated=state.get("terminated", False))
+
+    @classmethod
+    def _fmu_state_to_bytes(cls, state):
+        try:
+            return json.dumps(state).encode("utf-8")
+        except Exception as exc:  # noqa: BLE001 - every failure -> fmi2Error, logged
+            cls._class_failure(exc)
+            return b""
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, data):
+        try:
+            return cls._checked_state(json.loads(bytes(data).decode("utf-8")))
+        except Exception as exc:  # noqa: BLE001 - every failure -> fmi2Error, logged
+            cls._class_failure(FmuStateError(f"fmi2DeSerializeFMUstate: {exc}"))
+            return None
 
     def _do_setup(self, params):
         self.setup(params)
@@ -377,3 +667,11 @@ class TableSlave(Fmi2Slave):
         """Output name -> list of input names it depends on directly
         (FMI ModelStructure/Outputs).  Default: no direct feedthrough."""
         return {name: [] for name in self.outputs}
+
+
+# TableSlave's own entry points (get_real and set_real catch their errors
+# themselves: they are the per-step fast path)
+for _name in _ENTRY_POINTS:
+    if _name not in ("get_real", "set_real"):
+        setattr(TableSlave, _name, _entry(_name, TableSlave.__dict__[_name]))
+del _name

@@ -41,6 +41,7 @@
 #include <pthread.h>
 #include <signal.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -67,6 +68,7 @@ typedef struct {
     char *(*BytesAsString)(void *);
     void (*ErrClear)(void);
     void *NoneStruct;
+    int *UTF8Mode;  /* optional: the legacy global config flag (3.7-3.13) */
 } PyApi;
 
 /* ---- pythonfmu's functions ------------------------------------------- */
@@ -142,6 +144,7 @@ static int resolve_python(void *handle) {
     R(ErrClear, "PyErr_Clear");
     R(NoneStruct, "_Py_NoneStruct");
 #undef R
+    *(void **)&P.UTF8Mode = dlsym(handle, "Py_UTF8Mode");
     return 0;
 }
 
@@ -244,6 +247,14 @@ static int init_python(int is_baked_lib, int version_matches) {
         set_home = 1;
         note("PYTHONHOME=%s (while initializing)", SHIMMY_PYTHONHOME);
     }
+    /* UTF-8 mode (PEP 540): pythonfmu hands the slave its resource path
+     * decoded as UTF-8, and the slave opens files under it. A host with no
+     * locale (env -i: "C", ASCII) would otherwise give the interpreter an
+     * ASCII file-system encoding, and a non-ASCII install path fails with
+     * UnicodeEncodeError. Python's own launcher does the same in the C
+     * locale; an embedded Py_InitializeEx does not. Only for an interpreter
+     * we create: one the host runs is used as it is. */
+    if (P.UTF8Mode && *P.UTF8Mode <= 0) *P.UTF8Mode = 1;
     P.InitializeEx(0);  /* 0: leave the host's signal handlers alone */
     if (set_home) unsetenv("PYTHONHOME");
     g_we_initialized = 1;
@@ -549,38 +560,439 @@ __attribute__((visibility("default"))) int shimmy_fmu_input_derivative(
     return 0;
 }
 
+/* ---- Instances, value references, FMU states ---------------------------
+ * pythonfmu 0.7 trusts its caller: an unknown value reference, a getter of
+ * the wrong type, a NULL array, a pointer that is not one of its FMU states
+ * or a state blob that is not its JSON all end in a Python exception it
+ * turns into fmi2Fatal after releasing the instance's Python objects (the
+ * next call on that instance, or its fmi2FreeInstance, then uses freed
+ * memory), or in a plain wild pointer. FMI 2.0 asks for fmi2Error and no
+ * harm to other instances; we keep the instance usable. So the cheap checks
+ * are done here, before anything reaches pythonfmu:
+ *   - the component must be a live instance of this FMU (registry below);
+ *   - value references and their types against the table baked in at build
+ *     time (SHIMMY_VARIABLES, from the modelDescription), setters only on
+ *     parameters and inputs;
+ *   - FMU states must be ones this loader handed out and not yet freed;
+ *     serialized states carry a header (magic, model, length, checksum)
+ *     that fmi2DeSerializeFMUstate verifies.
+ * Everything that needs the model (ranges, time, state contents) is checked
+ * by the Python slave (fmus/framework/slave.py), which reports through
+ * shimmy_fmu_report_error(). If pythonfmu still returns fmi2Fatal (an
+ * exception the slave did not catch: a bug), the instance is marked dead:
+ * later calls on it return fmi2Error without reaching pythonfmu, and
+ * fmi2FreeInstance does not let pythonfmu release its objects a second time.
+ *
+ * Error messages go to the instance's logger callback whatever loggingOn
+ * says (category logStatusError): most tools instantiate with logging off,
+ * and a bare fmi2Error tells their user nothing. */
+
+typedef struct Inst {
+    fmi2Component c;            /* pythonfmu's component: what the host holds */
+    fmi2CallbackFunctions cb;   /* the host's callbacks, completed (see fmi2Instantiate) */
+    char name[256];
+    int dead;
+    struct Inst *next;
+} Inst;
+
+typedef struct StateRec {
+    fmi2FMUstate s;
+    struct StateRec *next;
+} StateRec;
+
+static pthread_mutex_t g_reg_lock = PTHREAD_MUTEX_INITIALIZER;
+static Inst *g_insts = NULL;        /* guarded by g_reg_lock */
+static StateRec *g_states = NULL;   /* guarded by g_reg_lock */
+static __thread Inst *g_call;       /* the instance whose FMI call runs on this thread */
+
+static void stderr_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status st,
+                          fmi2String cat, fmi2String fmt, ...) {
+    (void)env;
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "[shimmy-fmu-loader %s] %s (status %d, %s): ", SHIMMY_MODEL_ID,
+            name ? name : "", (int)st, cat ? cat : "");
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+}
+
+static void emit(const fmi2CallbackFunctions *cb, const char *name, fmi2Status st,
+                 const char *fmt, ...) {
+    char msg[ERRLEN];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    const char *cat = st == fmi2Warning ? "logStatusWarning" : "logStatusError";
+    if (cb && cb->logger)
+        cb->logger(cb->componentEnvironment, name ? name : "", st, cat, "%s", msg);
+    else
+        stderr_logger(NULL, name, st, cat, "%s", msg);
+}
+
+#define INST_ERROR(in, ...) emit(&(in)->cb, (in)->name, fmi2Error, __VA_ARGS__)
+
+static Inst *inst_find(fmi2Component c) {
+    pthread_mutex_lock(&g_reg_lock);
+    Inst *in = g_insts;
+    while (in && in->c != c) in = in->next;
+    pthread_mutex_unlock(&g_reg_lock);
+    return in;
+}
+
+static Inst *inst_take(fmi2Component c) {
+    Inst *in = NULL;
+    pthread_mutex_lock(&g_reg_lock);
+    for (Inst **p = &g_insts; *p; p = &(*p)->next)
+        if ((*p)->c == c) {
+            in = *p;
+            *p = in->next;
+            break;
+        }
+    pthread_mutex_unlock(&g_reg_lock);
+    return in;
+}
+
+static int state_known(fmi2FMUstate s) {
+    if (!s) return 0;
+    pthread_mutex_lock(&g_reg_lock);
+    StateRec *r = g_states;
+    while (r && r->s != s) r = r->next;
+    pthread_mutex_unlock(&g_reg_lock);
+    return r != NULL;
+}
+
+static int state_add(fmi2FMUstate s) {
+    StateRec *r = malloc(sizeof *r);
+    if (!r) return -1;
+    r->s = s;
+    pthread_mutex_lock(&g_reg_lock);
+    r->next = g_states;
+    g_states = r;
+    pthread_mutex_unlock(&g_reg_lock);
+    return 0;
+}
+
+static void state_remove(fmi2FMUstate s) {
+    pthread_mutex_lock(&g_reg_lock);
+    for (StateRec **p = &g_states; *p; p = &(*p)->next)
+        if ((*p)->s == s) {
+            StateRec *r = *p;
+            *p = r->next;
+            free(r);
+            break;
+        }
+    pthread_mutex_unlock(&g_reg_lock);
+}
+
+/* The instance for an FMI call on c, or NULL (the caller returns fmi2Error). */
+static Inst *enter(fmi2Component c, const char *func) {
+    if (!ready() || !c) return NULL;
+    Inst *in = inst_find(c);
+    if (!in) {
+        fprintf(stderr, "[shimmy-fmu-loader %s] %s: %p is not a live instance of this FMU "
+                "(freed already, or never returned by its fmi2Instantiate)\n", SHIMMY_MODEL_ID,
+                func, (void *)c);
+        return NULL;
+    }
+    if (in->dead) {
+        INST_ERROR(in, "%s: this instance is unusable after the internal error reported "
+                   "earlier; free it (fmi2FreeInstance) and instantiate a new one", func);
+        return NULL;
+    }
+    return in;
+}
+
+/* Error channel from the Python slave.  pythonfmu turns every Python
+ * exception into fmi2Fatal and then drops its own references to the slave.
+ * Our slave instead catches its errors and calls this function (ctypes)
+ * while the FMI call is running on this thread; the call returns normally
+ * and finish() turns its status into fmi2Error, as FMI 2.0 asks for a bad
+ * input or parameter.  The message goes to the instance's logger here, not
+ * through pythonfmu's log queue, which only reaches the host with
+ * loggingOn.  Thread-local: the Python code runs on the thread that made
+ * the FMI call. */
+static __thread int g_error_reported;
+
+__attribute__((visibility("default"))) void shimmy_fmu_report_error(const char *msg)
+{
+    g_error_reported = 1;
+    if (msg && *msg) {
+        Inst *in = g_call;
+        if (in) INST_ERROR(in, "%s", msg);
+        else stderr_logger(NULL, "", fmi2Error, "logStatusError", "%s", msg);
+    }
+}
+
+static void begin(Inst *in) {
+    g_error_reported = 0;
+    g_call = in;
+}
+
+static fmi2Status finish(Inst *in, const char *func, fmi2Status st) {
+    if (st == fmi2Fatal) {
+        in->dead = 1;
+        INST_ERROR(in, "%s: pythonfmu reported a fatal error (an exception the slave did not "
+                   "handle) and released this instance's Python objects: this instance is "
+                   "unusable, other instances are not affected", func);
+        st = fmi2Error;
+    } else if ((int)st < (int)fmi2OK || (int)st > (int)fmi2Pending) {
+        st = fmi2Error;
+    } else if (g_error_reported && st < fmi2Error) {
+        st = fmi2Error;
+    }
+    g_error_reported = 0;
+    g_call = NULL;
+    return st;
+}
+
+#ifdef SHIMMY_VARIABLES
+typedef struct {
+    fmi2ValueReference vr;
+    char type;       /* R I B S */
+    char causality;  /* p parameter, c calculatedParameter, i input, o output, l local, x independent */
+    char settable;   /* parameter or input, not constant */
+    const char *name;
+} VarInfo;
+
+static const VarInfo VARS[] = {SHIMMY_VARIABLES}; /* sorted by vr */
+#define N_VARS (sizeof VARS / sizeof *VARS)
+
+static const VarInfo *var_find(fmi2ValueReference vr) {
+    size_t lo = 0, hi = N_VARS;
+    while (lo < hi) {
+        size_t mid = lo + (hi - lo) / 2;
+        if (VARS[mid].vr == vr) return &VARS[mid];
+        if (VARS[mid].vr < vr) lo = mid + 1; else hi = mid;
+    }
+    return NULL;
+}
+
+static const char *causality_name(char c) {
+    switch (c) {
+    case 'p': return "parameter";
+    case 'c': return "calculatedParameter";
+    case 'i': return "input";
+    case 'o': return "output";
+    case 'l': return "local";
+    case 'x': return "independent";
+    default: return "unknown";
+    }
+}
+
+static const char *type_name(char t) {
+    return t == 'R' ? "Real" : t == 'I' ? "Integer" : t == 'B' ? "Boolean" : "String";
+}
+#endif
+
+/* 0 if vr[0..n) are variables of `type` (settable ones for a setter), else
+ * -1 with the reason logged. */
+static int check_vrs(Inst *in, const char *func, const fmi2ValueReference vr[], size_t n,
+                     const void *values, char type, int set) {
+    if (n == 0) return 0;
+    if (!vr || !values) {
+        INST_ERROR(in, "%s: %s is NULL with nvr = %zu", func,
+                   vr ? "the value array" : "the value-reference array", n);
+        return -1;
+    }
+#ifdef SHIMMY_VARIABLES
+    for (size_t i = 0; i < n; i++) {
+        const VarInfo *v = var_find(vr[i]);
+        if (!v) {
+            INST_ERROR(in, "%s: value reference %u (entry %zu) is not a variable of %s",
+                       func, vr[i], i, SHIMMY_MODEL_ID);
+            return -1;
+        }
+        if (v->type != type) {
+            INST_ERROR(in, "%s: value reference %u is %s, a %s variable, not %s", func, vr[i],
+                       v->name, type_name(v->type), type_name(type));
+            return -1;
+        }
+        if (set && !v->settable) {
+            INST_ERROR(in, "%s: %s (value reference %u) is an %s and cannot be set", func,
+                       v->name, vr[i], causality_name(v->causality));
+            return -1;
+        }
+    }
+#else
+    (void)type;
+    (void)set;
+#endif
+    return 0;
+}
+
+/* 1 if s is valid UTF-8 (pythonfmu decodes strings with PyUnicode_FromString
+ * and does not check the result). */
+static int utf8_valid(const char *s) {
+    const unsigned char *p = (const unsigned char *)s;
+    while (*p) {
+        int len = *p < 0x80 ? 1 : (*p & 0xE0) == 0xC0 ? 2 : (*p & 0xF0) == 0xE0 ? 3
+                : (*p & 0xF8) == 0xF0 ? 4 : 0;
+        if (!len || (len == 2 && *p < 0xC2)) return 0;
+        for (int k = 1; k < len; k++)
+            if ((p[k] & 0xC0) != 0x80) return 0;
+        p += len;
+    }
+    return 1;
+}
+
+/* ---- Serialized FMU states --------------------------------------------
+ * pythonfmu's blob is the JSON of the state; a blob that is not (or one of
+ * another FMU) made it raise in the slave's class, i.e. fmi2Fatal. Ours is
+ * a header + that JSON; fmi2DeSerializeFMUstate accepts only a blob whose
+ * header names this model (and GUID) and whose length and checksum match. */
+#define STATE_MAGIC "SHIMMYS1"
+#define STATE_HEADER 32  /* magic[8], model tag, payload length, payload FNV-1a (u64 each) */
+
+static uint64_t fnv1a(const void *data, size_t n, uint64_t h) {
+    const unsigned char *p = data;
+    for (size_t i = 0; i < n; i++) {
+        h ^= p[i];
+        h *= 1099511628211ull;
+    }
+    return h;
+}
+
+static uint64_t model_tag(void) {
+    uint64_t h = fnv1a(SHIMMY_MODEL_ID, sizeof SHIMMY_MODEL_ID, 14695981039346656037ull);
+#ifdef SHIMMY_GUID
+    h = fnv1a(SHIMMY_GUID, sizeof SHIMMY_GUID, h);
+#endif
+    return h;
+}
+
 /* ---- exported FMI functions ------------------------------------------ */
 
 FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
 
+/* resources folder pythonfmu can use: a directory with its slavemodule.txt */
+static int resources_usable(const char *dir) {
+    char f[PATH_MAX + 32];
+    snprintf(f, sizeof f, "%s/slavemodule.txt", dir);
+    return is_dir(dir) && is_file(f);
+}
+
+/* <unzipped FMU>/resources from the loader's own path
+ * (<unzipped FMU>/binaries/linux64/<id>.so); 0 if usable. */
+static int own_resources(char *out, size_t len) {
+    Dl_info info;
+    char self[PATH_MAX];
+    if (!dladdr((void *)&fmi2Instantiate, &info) || !info.dli_fname ||
+        !realpath(info.dli_fname, self))
+        return -1;
+    for (int up = 0; up < 3; up++) {
+        char *slash = strrchr(self, '/');
+        if (!slash) return -1;
+        *slash = 0;
+    }
+    if ((size_t)snprintf(out, len, "%s/resources", self) >= len) return -1;
+    return resources_usable(out) ? 0 : -1;
+}
+
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
                                           fmi2String fmuGUID, fmi2String fmuResourceLocation,
                                           const fmi2CallbackFunctions *functions,
                                           fmi2Boolean visible, fmi2Boolean loggingOn) {
+    /* callbacks to log through before there is an instance, and for it:
+     * FMI 2.0 requires logger and memory functions; a host without them
+     * gets stderr and calloc/free rather than a NULL call */
+    fmi2CallbackFunctions cb = {stderr_logger, calloc, free, NULL, NULL};
+    if (functions) {
+        cb = *functions;
+        if (!cb.logger) cb.logger = stderr_logger;
+        if (!cb.allocateMemory) cb.allocateMemory = calloc;
+        if (!cb.freeMemory) cb.freeMemory = free;
+    }
+    const char *iname = instanceName ? instanceName : "";
+    if (!instanceName || !*instanceName) {
+        emit(&cb, iname, fmi2Error, "fmi2Instantiate: instanceName must be a non-empty string");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        emit(&cb, iname, fmi2Error, "fmi2Instantiate: %s is a co-simulation FMU only (fmuType "
+             "%d requested)", SHIMMY_MODEL_ID, (int)fmuType);
+        return NULL;
+    }
+#ifdef SHIMMY_GUID
+    if (!fmuGUID || strcmp(fmuGUID, SHIMMY_GUID) != 0) {
+        emit(&cb, iname, fmi2Error, "fmi2Instantiate: GUID mismatch: this %s FMU has GUID %s, "
+             "the host gave %s (a modelDescription.xml of another build?)", SHIMMY_MODEL_ID,
+             SHIMMY_GUID, fmuGUID ? fmuGUID : "NULL");
+        return NULL;
+    }
+#endif
     if (ensure_loaded() != 1) {
         fprintf(stderr, "[shimmy-fmu-loader %s] fmi2Instantiate failed: %s\n",
                 SHIMMY_MODEL_ID, g_error);
-        if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName ? instanceName : "",
-                              fmi2Error, "logStatusError", "%s", g_error);
+        if (cb.logger != stderr_logger)
+            cb.logger(cb.componentEnvironment, iname, fmi2Error, "logStatusError", "%s", g_error);
         return NULL;
     }
     char res[PATH_MAX];
-    char uri[PATH_MAX + 16];
-    const char *loc = fmuResourceLocation;
-    if (uri_to_path(fmuResourceLocation, res, sizeof res) == 0 && is_dir(res)) {
-        /* pythonfmu only strips "file://" and decodes %20: hand it a plain one */
-        snprintf(uri, sizeof uri, "file://%s", res);
-        loc = uri;
+    if (!fmuResourceLocation || uri_to_path(fmuResourceLocation, res, sizeof res) != 0 ||
+        !resources_usable(res)) {
+        /* pythonfmu would dereference a NULL location, and a wrong one makes
+         * it fail half-way through its constructor: the FMU's own resources
+         * folder, next to this binary, is what the host meant */
+        char own[PATH_MAX];
+        if (own_resources(own, sizeof own) != 0) {
+            emit(&cb, iname, fmi2Error, "fmi2Instantiate: fmuResourceLocation %s is not a local "
+                 "folder with this FMU's resources, and there is no resources folder next to "
+                 "the binary either", fmuResourceLocation ? fmuResourceLocation : "(NULL)");
+            return NULL;
+        }
+        emit(&cb, iname, fmi2Warning, "fmi2Instantiate: fmuResourceLocation %s is not a local "
+             "folder with this FMU's resources; using the FMU's own %s",
+             fmuResourceLocation ? fmuResourceLocation : "(NULL)", own);
+        snprintf(res, sizeof res, "%s", own);
     }
-    return F.Instantiate(instanceName, fmuType, fmuGUID, loc, functions, visible, loggingOn);
+    if (!utf8_valid(res)) {
+        emit(&cb, iname, fmi2Error, "fmi2Instantiate: the resources path %s is not valid UTF-8 "
+             "(pythonfmu decodes it as UTF-8): install the FMU under a UTF-8 path", res);
+        return NULL;
+    }
+    char uri[PATH_MAX + 16];
+    /* pythonfmu only strips "file://" and decodes %20: hand it a plain one */
+    snprintf(uri, sizeof uri, "file://%s", res);
+    Inst *in = calloc(1, sizeof *in);
+    if (!in) {
+        emit(&cb, iname, fmi2Error, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    in->cb = cb;
+    snprintf(in->name, sizeof in->name, "%s", iname);
+    begin(in);
+    fmi2Component c = F.Instantiate(iname, fmuType, fmuGUID ? fmuGUID : "", uri, &in->cb,
+                                    visible, loggingOn);
+    g_call = NULL;
+    g_error_reported = 0;
+    if (!c) {
+        free(in);
+        return NULL;
+    }
+    in->c = c;
+    pthread_mutex_lock(&g_reg_lock);
+    in->next = g_insts;
+    g_insts = in;
+    pthread_mutex_unlock(&g_reg_lock);
+    return c;
 }
 
 FMI2_Export void fmi2FreeInstance(fmi2Component c) {
     if (!ready() || !c) return;
+    Inst *in = inst_take(c);
+    if (!in) {
+        fprintf(stderr, "[shimmy-fmu-loader %s] fmi2FreeInstance: %p is not a live instance "
+                "of this FMU; ignored\n", SHIMMY_MODEL_ID, (void *)c);
+        return;
+    }
     der_free(c);
-    F.FreeInstance(c);
+    /* a dead instance's Python objects were released by pythonfmu already:
+     * its C++ object is left allocated rather than released twice */
+    if (!in->dead) F.FreeInstance(c);
+    free(in);
     if (g_we_initialized) { /* nobody finalizes our interpreter: flush its output now */
         int gil = P.GILStateEnsure();
         P.RunSimpleStringFlags(
@@ -593,88 +1005,247 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c) {
     }
 }
 
-/* Error channel from the Python slave.  pythonfmu turns every Python
- * exception into fmi2Fatal and then drops its own references to the slave
- * (the instance is unusable afterwards).  Our slave instead catches its
- * errors, logs them, and calls shimmy_fmu_report_error() through ctypes
- * while the FMI call is running on this thread; the call returns normally
- * and the forwarder below turns its status into fmi2Error, as FMI 2.0 asks
- * for a bad input or parameter.  Thread-local: the Python code runs on the
- * thread that made the FMI call. */
-static __thread int g_error_reported;
-
-__attribute__((visibility("default"))) void shimmy_fmu_report_error(void)
-{
-    g_error_reported = 1;
-}
-
-#define FWD_BODY(name, args) \
+/* A forwarded call: `pre` runs with `in` set and returns nonzero to refuse. */
+#define FORWARD(func, name, pre, args) \
     { \
-        fmi2Status st; \
-        if (!ready() || !F.name || !c) return fmi2Error; \
-        g_error_reported = 0; \
-        st = F.name args; \
-        if (g_error_reported && st < fmi2Error) st = fmi2Error; \
-        g_error_reported = 0; \
-        return st; \
+        Inst *in = enter(c, func); \
+        if (!in || !F.name) return fmi2Error; \
+        if (pre) return fmi2Error; \
+        begin(in); \
+        return finish(in, func, F.name args); \
     }
-#define FWD(name, params, args) FMI2_Export fmi2Status fmi2##name params FWD_BODY(name, args)
-/* the forwarding part of a function that does more first */
-#define FWD_AS(fname, name, params, args) static fmi2Status fname params FWD_BODY(name, args)
 
-FWD(SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]),
-    (c, on, n, cat))
-FWD(SetupExperiment, (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,
-                      fmi2Boolean stopDef, fmi2Real t1), (c, tolDef, tol, t0, stopDef, t1))
-FWD(EnterInitializationMode, (fmi2Component c), (c))
-FWD(ExitInitializationMode, (fmi2Component c), (c))
-FWD(Terminate, (fmi2Component c), (c))
-FWD_AS(fwd_reset, Reset, (fmi2Component c), (c))
-FMI2_Export fmi2Status fmi2Reset(fmi2Component c) {
-    if (ready() && c) der_clear(c);
-    return fwd_reset(c); /* fmi2Error for a NULL component, like every forward */
+FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
+                                           const fmi2String cat[])
+    FORWARD("fmi2SetDebugLogging", SetDebugLogging,
+            (n > 0 && !cat) ? (INST_ERROR(in, "fmi2SetDebugLogging: categories NULL with "
+                                          "nCategories = %zu", n), 1) : 0,
+            (c, on, n, cat))
+
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol,
+                                           fmi2Real t0, fmi2Boolean stopDef, fmi2Real t1)
+    FORWARD("fmi2SetupExperiment", SetupExperiment, 0, (c, tolDef, tol, t0, stopDef, t1))
+FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+    FORWARD("fmi2EnterInitializationMode", EnterInitializationMode, 0, (c))
+FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+    FORWARD("fmi2ExitInitializationMode", ExitInitializationMode, 0, (c))
+FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
+    FORWARD("fmi2Terminate", Terminate, 0, (c))
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
+    FORWARD("fmi2Reset", Reset, (der_clear(c), 0), (c))
+
+#define GETTER(T, type, letter) \
+    FMI2_Export fmi2Status fmi2Get##T(fmi2Component c, const fmi2ValueReference vr[], size_t n, \
+                                      type v[]) \
+        FORWARD("fmi2Get" #T, Get##T, check_vrs(in, "fmi2Get" #T, vr, n, v, letter, 0), \
+                (c, vr, n, v))
+GETTER(Real, fmi2Real, 'R')
+GETTER(Integer, fmi2Integer, 'I')
+GETTER(Boolean, fmi2Boolean, 'B')
+GETTER(String, fmi2String, 'S')
+
+#define SETTER(T, type, letter) \
+    FMI2_Export fmi2Status fmi2Set##T(fmi2Component c, const fmi2ValueReference vr[], size_t n, \
+                                      const type v[]) \
+        FORWARD("fmi2Set" #T, Set##T, check_vrs(in, "fmi2Set" #T, vr, n, v, letter, 1), \
+                (c, vr, n, v))
+SETTER(Real, fmi2Real, 'R')
+SETTER(Integer, fmi2Integer, 'I')
+SETTER(Boolean, fmi2Boolean, 'B')
+
+static int check_strings(Inst *in, const fmi2String v[], size_t n) {
+    for (size_t i = 0; i < n; i++)
+        if (!v[i] || !utf8_valid(v[i])) {
+            INST_ERROR(in, "fmi2SetString: value %zu is %s", i,
+                       v[i] ? "not valid UTF-8" : "NULL");
+            return -1;
+        }
+    return 0;
 }
-FWD(GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]),
-    (c, vr, n, v))
-FWD(GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]),
-    (c, vr, n, v))
-FWD(GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]),
-    (c, vr, n, v))
-FWD(GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]),
-    (c, vr, n, v))
-FWD(SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]),
-    (c, vr, n, v))
-FWD(SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                 const fmi2Integer v[]), (c, vr, n, v))
-FWD(SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                 const fmi2Boolean v[]), (c, vr, n, v))
-FWD(SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                const fmi2String v[]), (c, vr, n, v))
-FWD(GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FWD_AS(fwd_set_state, SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
-FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
-    if (ready() && c) der_clear(c);
-    return fwd_set_state(c, s);
+
+FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                     const fmi2String v[])
+    FORWARD("fmi2SetString", SetString,
+            check_vrs(in, "fmi2SetString", vr, n, v, 'S', 1) || check_strings(in, v, n),
+            (c, vr, n, v))
+
+static int unknown_state(Inst *in, const char *func, fmi2FMUstate s) {
+    if (state_known(s)) return 0;
+    INST_ERROR(in, "%s: %p is not an FMU state of %s (from fmi2GetFMUstate or "
+               "fmi2DeSerializeFMUstate, not yet freed)", func, (void *)s, SHIMMY_MODEL_ID);
+    return 1;
 }
-FWD(FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FWD(SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))
-FWD(SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n),
-    (c, s, b, n))
-FWD(DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s),
-    (c, b, n, s))
-FWD(GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
-                               const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
-                               fmi2Real dz[]), (c, u, nu, z, nz, dv, dz))
-FWD(GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                               const fmi2Integer order[], fmi2Real v[]), (c, vr, n, order, v))
+
+FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    Inst *in = enter(c, "fmi2GetFMUstate");
+    if (!in || !F.GetFMUstate) return fmi2Error;
+    if (!s) {
+        INST_ERROR(in, "fmi2GetFMUstate: FMUstate is NULL");
+        return fmi2Error;
+    }
+    fmi2FMUstate old = *s, got = NULL;
+    begin(in);
+    fmi2Status st = finish(in, "fmi2GetFMUstate", F.GetFMUstate(c, &got));
+    if (st > fmi2Warning || !got || state_add(got) != 0) {
+        if (got && !in->dead) F.FreeFMUstate(c, &got);
+        return st > fmi2Warning ? st : fmi2Error;
+    }
+    /* FMI 2.0: a non-NULL *FMUstate is a state to be overwritten */
+    if (old && state_known(old)) {
+        state_remove(old);
+        F.FreeFMUstate(c, &old);
+    }
+    *s = got;
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
+    FORWARD("fmi2SetFMUstate", SetFMUstate,
+            unknown_state(in, "fmi2SetFMUstate", s) || (der_clear(c), 0), (c, s))
+
+FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    Inst *in = enter(c, "fmi2FreeFMUstate");
+    if (!in || !F.FreeFMUstate) return fmi2Error;
+    if (!s || !*s) return fmi2OK; /* FMI 2.0: a NULL state is ignored */
+    if (unknown_state(in, "fmi2FreeFMUstate", *s)) return fmi2Error;
+    state_remove(*s);
+    begin(in);
+    fmi2Status st = finish(in, "fmi2FreeFMUstate", F.FreeFMUstate(c, s));
+    *s = NULL;
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) {
+    Inst *in = enter(c, "fmi2SerializedFMUstateSize");
+    if (!in || !F.SerializedFMUstateSize) return fmi2Error;
+    if (unknown_state(in, "fmi2SerializedFMUstateSize", s)) return fmi2Error;
+    if (!n) {
+        INST_ERROR(in, "fmi2SerializedFMUstateSize: size is NULL");
+        return fmi2Error;
+    }
+    size_t m = 0;
+    begin(in);
+    fmi2Status st = finish(in, "fmi2SerializedFMUstateSize", F.SerializedFMUstateSize(c, s, &m));
+    if (st <= fmi2Warning) *n = m + STATE_HEADER;
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[],
+                                             size_t n) {
+    Inst *in = enter(c, "fmi2SerializeFMUstate");
+    if (!in || !F.SerializeFMUstate || !F.SerializedFMUstateSize) return fmi2Error;
+    if (unknown_state(in, "fmi2SerializeFMUstate", s)) return fmi2Error;
+    if (!b) {
+        INST_ERROR(in, "fmi2SerializeFMUstate: the buffer is NULL");
+        return fmi2Error;
+    }
+    size_t m = 0;
+    begin(in);
+    fmi2Status st = finish(in, "fmi2SerializeFMUstate", F.SerializedFMUstateSize(c, s, &m));
+    if (st > fmi2Warning) return st;
+    if (n < m + STATE_HEADER) {
+        INST_ERROR(in, "fmi2SerializeFMUstate: the buffer has %zu bytes, the state needs %zu "
+                   "(fmi2SerializedFMUstateSize)", n, m + STATE_HEADER);
+        return fmi2Error;
+    }
+    char *payload = malloc(m ? m : 1);
+    if (!payload) {
+        INST_ERROR(in, "fmi2SerializeFMUstate: out of memory");
+        return fmi2Error;
+    }
+    begin(in);
+    st = finish(in, "fmi2SerializeFMUstate", F.SerializeFMUstate(c, s, payload, m));
+    if (st <= fmi2Warning) {
+        uint64_t hdr[3] = {model_tag(), (uint64_t)m,
+                           fnv1a(payload, m, 14695981039346656037ull)};
+        memcpy(b, STATE_MAGIC, 8);
+        memcpy(b + 8, hdr, sizeof hdr);
+        memcpy(b + STATE_HEADER, payload, m);
+    }
+    free(payload);
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n,
+                                               fmi2FMUstate *s) {
+    Inst *in = enter(c, "fmi2DeSerializeFMUstate");
+    if (!in || !F.DeSerializeFMUstate) return fmi2Error;
+    if (!s || (!b && n)) {
+        INST_ERROR(in, "fmi2DeSerializeFMUstate: %s is NULL", s ? "the buffer" : "FMUstate");
+        return fmi2Error;
+    }
+    uint64_t hdr[3] = {0, 0, 0};
+    if (n >= STATE_HEADER) memcpy(hdr, b + 8, sizeof hdr);
+    if (n < STATE_HEADER || memcmp(b, STATE_MAGIC, 8) != 0 || hdr[0] != model_tag() ||
+        hdr[1] != n - STATE_HEADER ||
+        hdr[2] != fnv1a(b + STATE_HEADER, n - STATE_HEADER, 14695981039346656037ull)) {
+        INST_ERROR(in, "fmi2DeSerializeFMUstate: these %zu bytes are not a state serialized by "
+                   "this %s FMU (%s)", n, SHIMMY_MODEL_ID,
+                   n < STATE_HEADER || memcmp(b, STATE_MAGIC, 8) != 0 ? "no state header"
+                   : hdr[0] != model_tag() ? "of another model or build"
+                   : hdr[1] != n - STATE_HEADER ? "truncated or extended" : "corrupted");
+        return fmi2Error;
+    }
+    fmi2FMUstate got = NULL;
+    begin(in);
+    fmi2Status st = finish(in, "fmi2DeSerializeFMUstate",
+                           F.DeSerializeFMUstate(c, b + STATE_HEADER, n - STATE_HEADER, &got));
+    if (st > fmi2Warning || !got || state_add(got) != 0) {
+        /* the slave refused the contents: pythonfmu still made a state of its answer */
+        if (got && !in->dead) F.FreeFMUstate(c, &got);
+        return st > fmi2Warning ? st : fmi2Error;
+    }
+    *s = got;
+    return st;
+}
+
+FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c,
+                                                    const fmi2ValueReference u[], size_t nu,
+                                                    const fmi2ValueReference z[], size_t nz,
+                                                    const fmi2Real dv[], fmi2Real dz[])
+    FORWARD("fmi2GetDirectionalDerivative", GetDirectionalDerivative, 0,
+            (c, u, nu, z, nz, dv, dz))
+FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c,
+                                                    const fmi2ValueReference vr[], size_t n,
+                                                    const fmi2Integer order[], fmi2Real v[])
+    FORWARD("fmi2GetRealOutputDerivatives", GetRealOutputDerivatives,
+            check_vrs(in, "fmi2GetRealOutputDerivatives", vr, n, v, 'R', 0),
+            (c, vr, n, order, v))
+
+static int check_inputs(Inst *in, const char *func, const fmi2ValueReference vr[], size_t n) {
+#ifdef SHIMMY_VARIABLES
+    for (size_t i = 0; i < n; i++) {
+        const VarInfo *v = var_find(vr[i]);
+        if (v && v->causality != 'i') {
+            INST_ERROR(in, "%s: %s (value reference %u) is not an input", func, v->name, vr[i]);
+            return -1;
+        }
+    }
+#else
+    (void)in, (void)func, (void)vr, (void)n;
+#endif
+    return 0;
+}
+
 FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                                    size_t n, const fmi2Integer order[],
                                                    const fmi2Real value[]) {
-    if (!ready() || !c) return fmi2Error;
+    static const char func[] = "fmi2SetRealInputDerivatives";
+    Inst *in = enter(c, func);
+    if (!in) return fmi2Error;
     if (n == 0) return fmi2OK;
-    if (!vr || !order || !value) return fmi2Error;
+    if (!order) {
+        INST_ERROR(in, "%s: the order array is NULL with nvr = %zu", func, n);
+        return fmi2Error;
+    }
+    if (check_vrs(in, func, vr, n, value, 'R', 1) || check_inputs(in, func, vr, n))
+        return fmi2Error;
     for (size_t i = 0; i < n; i++)
-        if (order[i] < 1) return fmi2Error; /* order 0 is the value: fmi2SetReal */
+        if (order[i] < 1) { /* order 0 is the value: fmi2SetReal */
+            INST_ERROR(in, "%s: order %d for value reference %u (must be >= 1)", func,
+                       (int)order[i], vr[i]);
+            return fmi2Error;
+        }
     DerTable *t = der_table(c, 1);
     if (!t) return fmi2Error;
     /* all or nothing: apply to a copy of the entries (not of the list link,
@@ -688,7 +1259,11 @@ FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2Va
         size_t j = 0;
         while (j < w.n && !(w.vr[j] == vr[i] && w.order[j] == order[i])) j++;
         if (j == w.n) {
-            if (w.n == SHIMMY_MAX_DERIVATIVES) return fmi2Error;
+            if (w.n == SHIMMY_MAX_DERIVATIVES) {
+                INST_ERROR(in, "%s: more than %d (value reference, order) pairs for one step",
+                           func, SHIMMY_MAX_DERIVATIVES);
+                return fmi2Error;
+            }
             w.n++;
             w.vr[j] = vr[i];
             w.order[j] = order[i];
@@ -704,21 +1279,26 @@ FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2Va
 
 FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
                                   fmi2Boolean noSetPrior) {
-    fmi2Status st;
-    if (!ready() || !F.DoStep || !c) return fmi2Error;
+    Inst *in = enter(c, "fmi2DoStep");
+    if (!in || !F.DoStep) return fmi2Error;
     DerTable *d = __atomic_load_n(&g_ders, __ATOMIC_ACQUIRE) ? der_table(c, 0) : NULL;
-    g_error_reported = 0;
+    begin(in);
     g_step_ders = d;
-    st = F.DoStep(c, t, h, noSetPrior);
+    fmi2Status st = F.DoStep(c, t, h, noSetPrior);
     g_step_ders = NULL;
     if (d) d->n = 0; /* consumed by this step */
-    if (g_error_reported && st < fmi2Error) st = fmi2Error;
-    g_error_reported = 0;
-    return st;
+    return finish(in, "fmi2DoStep", st);
 }
-FWD(CancelStep, (fmi2Component c), (c))
-FWD(GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))
-FWD(GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))
-FWD(GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v))
-FWD(GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))
-FWD(GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
+
+FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c)
+    FORWARD("fmi2CancelStep", CancelStep, 0, (c))
+
+#define STATUS_GETTER(T, type) \
+    FMI2_Export fmi2Status fmi2Get##T##Status(fmi2Component c, const fmi2StatusKind k, type *v) \
+        FORWARD("fmi2Get" #T "Status", Get##T##Status, \
+                !v ? (INST_ERROR(in, "fmi2Get" #T "Status: value is NULL"), 1) : 0, (c, k, v))
+STATUS_GETTER(, fmi2Status)
+STATUS_GETTER(Real, fmi2Real)
+STATUS_GETTER(Integer, fmi2Integer)
+STATUS_GETTER(Boolean, fmi2Boolean)
+STATUS_GETTER(String, fmi2String)
