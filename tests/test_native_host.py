@@ -10,6 +10,7 @@ pythonfmu's own binary fails with ``undefined symbol``.
 
 from __future__ import annotations
 
+import math
 import shutil
 import subprocess
 import sys
@@ -25,8 +26,7 @@ from fmpy.validation import validate_fmu
 
 HOST_SRC = Path(__file__).resolve().parent / "c_host" / "host.c"
 CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
-INPUT = "Fx_left"
-FX = 1000.0
+FX = 1000.0  # the value of the first Real input when its range allows it
 STEP = 1e-3
 N_STEPS = 40
 
@@ -46,15 +46,23 @@ def host_exe(tmp_path_factory):
     return exe
 
 
-def _extracted(path, unzip, inp):
+def _extracted(path, unzip):
+    """The FMU unzipped, with its Real inputs and outputs picked from the
+    modelDescription (variable names change with the physics)."""
     fmpy.extract(str(path), str(unzip))
     md = fmpy.read_model_description(str(path))
     mid = md.coSimulation.modelIdentifier
     vr = {v.name: v.valueReference for v in md.modelVariables}
     outputs = [v.name for v in md.modelVariables
                if v.causality == "output" and v.type == "Real"]
-    assert inp in vr and outputs
+    inputs = [v for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
+    assert inputs and outputs
+    first = inputs[0]
+    lo = float(first.min) if first.min is not None else -math.inf
+    hi = float(first.max) if first.max is not None else math.inf
+    value = FX if lo <= FX <= hi else lo + 0.3 * (hi - lo)
     return SimpleNamespace(path=path, dir=unzip, md=md, id=mid, vr=vr, outputs=outputs,
+                           inputs=[v.name for v in inputs], inp=first.name, value=value,
                            loader=unzip / "binaries" / "linux64" / f"{mid}.so",
                            inner=unzip / "binaries" / "linux64" / f"{mid}_pythonfmu.so")
 
@@ -62,24 +70,25 @@ def _extracted(path, unzip, inp):
 @pytest.fixture(scope="module")
 def suspension(fmu_paths, tmp_path_factory):
     # a space in the folder name: the resource URI must be decoded right
-    return _extracted(fmu_paths["Suspension"],
-                      tmp_path_factory.mktemp("native") / "unzipped FMU", INPUT)
+    return _extracted(fmu_paths["Suspension"], tmp_path_factory.mktemp("native") / "unzipped FMU")
 
 
 @pytest.fixture(scope="module")
 def steering(fmu_paths, tmp_path_factory):
-    return _extracted(fmu_paths["Steering"], tmp_path_factory.mktemp("native_steering"),
-                      "rack_vy")
+    return _extracted(fmu_paths["Steering"], tmp_path_factory.mktemp("native_steering"))
 
 
-def run_host(host_exe, fmu, so, cycles=2, mode="", env=None, timeout=60, inp=INPUT, value=FX,
-             ders=()):
-    """``ders``: (input name, order, value) set before every doStep."""
-    args = [str(host_exe), str(so), str(fmu.dir / "resources"), fmu.md.guid,
+def run_host(host_exe, fmu, so, cycles=2, mode="", env=None, timeout=60, inp=None, value=None,
+             ders=(), guid=None, resources=None):
+    """``ders``: (input name, order, value) set before every doStep; ``mode``:
+    host flags separated by spaces."""
+    inp = fmu.inp if inp is None else inp
+    value = fmu.value if value is None else value
+    args = [str(host_exe), str(so), str(resources or fmu.dir / "resources"),
+            fmu.md.guid if guid is None else guid,
             str(fmu.vr[inp]), repr(value), str(N_STEPS), repr(STEP),
             ",".join(str(fmu.vr[n]) for n in fmu.outputs), str(cycles)]
-    if mode:
-        args.append(mode)
+    args += mode.split()
     args += [f"der={fmu.vr[n]}:{k}:{v!r}" for n, k, v in ders]
     return subprocess.run(args, env=dict(CLEAN_ENV if env is None else env),
                           capture_output=True, text=True, timeout=timeout, cwd="/")
@@ -94,8 +103,10 @@ def parse(stdout, n_out):
     return {int(c): rows[rows[:, 0] == c][:, 2:] for c in np.unique(rows[:, 0])}
 
 
-def fmpy_run(fmu, fx=FX, inp=INPUT, ders=()):
+def fmpy_run(fmu, fx=None, inp=None, ders=()):
     """The host's sequence, in this (Python) process through fmpy."""
+    inp = fmu.inp if inp is None else inp
+    fx = fmu.value if fx is None else fx
     s = FMU2Slave(guid=fmu.md.guid, unzipDirectory=str(fmu.dir), modelIdentifier=fmu.id,
                   instanceName="fmpy")
     s.instantiate()
@@ -165,12 +176,13 @@ def test_c_host_input_derivatives_equal_fmpy(host_exe, steering, mode):
     clean process what fmpy gets in-process, also when each cycle runs in
     its own thread (the loader hands the derivatives to the slave through
     thread-local state); and the derivatives act."""
-    ders = [("rack_vy", 1, 2.0), ("rack_vy", 2, -50.0)]      # [m/s^2], [m/s^3]
-    kw = dict(inp="rack_vy", ders=ders)
-    res = run_host(host_exe, steering, steering.loader, cycles=2, mode=mode, value=0.01, **kw)
+    # first and second derivatives of every input: the slave reads those it uses
+    ders = [(n, k, v) for n in steering.inputs for k, v in ((1, 2.0), (2, -50.0))]
+    res = run_host(host_exe, steering, steering.loader, cycles=2, mode=mode, value=0.01,
+                   ders=ders)
     assert res.returncode == 0, f"host failed ({res.returncode}):\n{res.stderr[-3000:]}"
-    ref = fmpy_run(steering, fx=0.01, **kw)
-    plain = fmpy_run(steering, fx=0.01, inp="rack_vy")
+    ref = fmpy_run(steering, fx=0.01, ders=ders)
+    plain = fmpy_run(steering, fx=0.01)
     # the derivatives change the result well above rounding
     assert np.max(np.abs(ref[:, 1:] - plain[:, 1:])) > 1e-6 * np.max(np.abs(plain[:, 1:]))
     for cycle, got in parse(res.stdout, len(steering.outputs)).items():
@@ -225,3 +237,53 @@ def test_no_compiler_is_a_build_error(monkeypatch, tmp_path):
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     with pytest.raises(BuildError, match="C compiler"):
         build_loader("Suspension", tmp_path / "Suspension.so")
+
+
+def _same_as_reference(res, fmu, reference):
+    assert res.returncode == 0, f"host failed ({res.returncode}):\n{res.stderr[-3000:]}"
+    got = parse(res.stdout, len(fmu.outputs))[0]
+    # the same code and arithmetic as the in-process run (as above)
+    np.testing.assert_allclose(got[:, 1:], reference[:, 1:], rtol=1e-12, atol=1e-300)
+
+
+def test_c_host_non_ascii_path_without_locale(host_exe, suspension, reference, tmp_path):
+    """Installed under a non-ASCII folder and run with an empty environment
+    (``env -i``: no locale, so C's ASCII): the interpreter the loader starts
+    must still open the FMU's files (UTF-8 mode)."""
+    target = tmp_path / "FMUs ünïcødé ✓" / "Suspension"
+    shutil.copytree(suspension.dir, target)
+    fmu = SimpleNamespace(**{**vars(suspension), "dir": target})
+    res = run_host(host_exe, fmu, target / "binaries" / "linux64" / f"{fmu.id}.so", cycles=1,
+                   env={})
+    _same_as_reference(res, fmu, reference)
+
+
+def test_c_host_null_resource_location(host_exe, suspension, reference):
+    """NULL fmuResourceLocation (pythonfmu would abort the host): the FMU
+    uses its own resources folder and warns; the run is the normal one."""
+    res = run_host(host_exe, suspension, suspension.loader, cycles=1, mode="nullres")
+    _same_as_reference(res, suspension, reference)
+    warned = [ln for ln in res.stderr.splitlines()
+              if ln.startswith("[fmu host0 status=1 logStatusWarning]")]
+    assert warned and "fmuResourceLocation (NULL)" in warned[0], res.stderr
+
+
+def test_c_host_wrong_guid(host_exe, suspension):
+    wrong = "{12345678-0000-0000-0000-000000000000}"
+    res = run_host(host_exe, suspension, suspension.loader, cycles=1, guid=wrong)
+    assert res.returncode == 4, res.stderr  # fmi2Instantiate returned NULL; no crash
+    logged = [ln for ln in res.stderr.splitlines()
+              if ln.startswith("[fmu host0 status=3 logStatusError]")]
+    assert logged and wrong in logged[0] and suspension.md.guid in logged[0], res.stderr
+
+
+def test_c_host_misuse_is_error_then_runs_normally(host_exe, suspension, reference):
+    """An unknown value reference and a step back in time in a C host with
+    logging off: fmi2Error with a message each, and the run that follows is
+    the normal one."""
+    res = run_host(host_exe, suspension, suspension.loader, cycles=1, mode="misuse")
+    _same_as_reference(res, suspension, reference)
+    logged = [ln for ln in res.stderr.splitlines()
+              if ln.startswith("[fmu host0 status=3 logStatusError]")]
+    assert len(logged) == 2, res.stderr
+    assert "2147483647" in logged[0] and "t = -1.0" in logged[1], res.stderr

@@ -3,7 +3,7 @@
  * FMI tools are (tests/test_native_host.py compiles and runs it).
  *
  * usage: host SO RESOURCES_DIR GUID VR_IN VALUE_IN N_STEPS STEP VR_OUTS CYCLES
- *             [reload|threads] [der=VR:ORDER:VALUE ...]
+ *             [reload|threads] [nullres] [misuse] [der=VR:ORDER:VALUE ...]
  *   SO          binaries/linux64/<modelIdentifier>.so of an extracted FMU
  *   VR_OUTS     comma-separated value references of Real outputs
  *   CYCLES      instantiate ... freeInstance cycles in this one process
@@ -11,11 +11,15 @@
  *               some tools, fmpy among them, do)
  *   threads     run each cycle in a new thread that ends with the cycle (the
  *               first fmi2Instantiate, which starts Python, included)
+ *   nullres     fmi2Instantiate with fmuResourceLocation = NULL
+ *   misuse      before the first step, fmi2GetReal of a value reference no
+ *               FMU has and a doStep back in time: each must return
+ *               fmi2Error (else exit 7), and the run then goes on as usual
  *   der=...     fmi2SetRealInputDerivatives(VR, ORDER, VALUE) before every
  *               fmi2DoStep (up to 8, as a master that interpolates inputs)
  * stdout: CSV "cycle,step,time,<VR_OUTS...>" with %.17g values.
  * exit: 0 ok, 2 dlopen failed, 3 missing function, 4 instantiate failed,
- *       5 an FMI call failed, 6 no thread, 1 usage.
+ *       5 an FMI call failed, 6 no thread, 7 a misuse was not fmi2Error, 1 usage.
  */
 #include <dlfcn.h>
 #include <pthread.h>
@@ -77,7 +81,7 @@ struct run {
     fmi2ValueReference der_vr[8];
     fmi2Integer der_order[8];
     fmi2Real der_value[8];
-    int nsteps, reload, cyc;
+    int nsteps, reload, cyc, nullres, misuse;
     void *lib;
 };
 
@@ -113,8 +117,8 @@ static void *cycle(void *arg) {
 
     char name[64];
     snprintf(name, sizeof name, "host%d", r->cyc);
-    fmi2Component c = instantiate(name, fmi2CoSimulation, r->guid, r->uri, &cb, fmi2False,
-                                  fmi2False);
+    fmi2Component c = instantiate(name, fmi2CoSimulation, r->guid, r->nullres ? NULL : r->uri,
+                                  &cb, fmi2False, fmi2False);
     if (!c) {
         fprintf(stderr, "host: fmi2Instantiate returned NULL (cycle %d)\n", r->cyc);
         exit(4);
@@ -124,6 +128,16 @@ static void *cycle(void *arg) {
     CHECK(exitInit(c));
     CHECK(setReal(c, &r->vr_in, 1, &r->value));
     fmi2Real t = 0.0, y[256];
+    if (r->misuse) {
+        fmi2ValueReference bad = 0x7fffffffu;
+        fmi2Status st1 = getReal(c, &bad, 1, y);
+        fmi2Status st2 = doStep(c, -1.0, r->h, fmi2True);
+        if (st1 != fmi2Error || st2 != fmi2Error) {
+            fprintf(stderr, "host: misuse returned %d and %d, not fmi2Error\n", (int)st1,
+                    (int)st2);
+            exit(7);
+        }
+    }
     for (int k = 1; k <= r->nsteps; k++) {
         if (setDer) CHECK(setDer(c, r->der_vr, r->nder, r->der_order, r->der_value));
         CHECK(doStep(c, t, r->h, fmi2True));
@@ -148,6 +162,10 @@ int main(int argc, char **argv) {
         double v;
         if (!strcmp(argv[i], "reload") || !strcmp(argv[i], "threads"))
             mode = argv[i];
+        else if (!strcmp(argv[i], "nullres"))
+            r.nullres = 1;
+        else if (!strcmp(argv[i], "misuse"))
+            r.misuse = 1;
         else if (r.nder < 8 && sscanf(argv[i], "der=%u:%d:%lf", &vr, &order, &v) == 3) {
             r.der_vr[r.nder] = vr;
             r.der_order[r.nder] = order;
@@ -157,7 +175,7 @@ int main(int argc, char **argv) {
     }
     if (bad) {
         fprintf(stderr, "usage: %s SO RESOURCES GUID VR_IN VALUE N STEP VR_OUTS CYCLES "
-                "[reload|threads] [der=VR:ORDER:VALUE ...]\n", argv[0]);
+                "[reload|threads] [nullres] [misuse] [der=VR:ORDER:VALUE ...]\n", argv[0]);
         return 1;
     }
     static char uri[8192];
