@@ -61,7 +61,18 @@ def test_fmu_variable_table_matches_physics_tables():
     names = [v.name for v in VARIABLES]
     assert names == ([n for n, *_ in tire.INPUTS] + [n for n, *_ in tire.OUTPUTS]
                      + [p[0] for p in tire.PARAMETERS])
-    assert {v.name: v.start for v in VARIABLES if v.causality == "parameter"} == tire.DEFAULTS
+    starts = {v.name: v.start for v in VARIABLES if v.causality == "parameter"}
+    # ``side`` is an Integer in the FMU (1 = left, 2 = right: FMPy's SSP
+    # master cannot set String parameters), the physics' String otherwise.
+    assert starts.pop("side") == tire.SIDES.index(tire.DEFAULTS["side"]) + 1 == 1
+    assert starts == {k: v for k, v in tire.DEFAULTS.items() if k != "side"}
+    side = next(v for v in VARIABLES if v.name == "side")
+    assert (side.kind, side.min, side.max) == ("Integer", 1, 2)
+    assert tire.SIDES == ("left", "right")
+    # The shipped case: 40 g on the left wheel, the right one balanced.
+    assert (tire.DEFAULTS["unbalance_mass_left"], tire.DEFAULTS["unbalance_mass_right"]) \
+        == (40.0, 0.0)
+    assert "unbalance_mass" not in starts
 
 
 def test_direct_dependencies_equal_the_d_sparsity():
@@ -141,10 +152,42 @@ def test_unbalance_excitation_closed_form():
     """40 g at 0.19 m, 120 km/h: |F| = m r (V/r_e)^2, at f = V / (2 pi r_e)."""
     V = 120 / 3.6
     t = np.linspace(0, 1, 1001)
-    e = tire.unbalance_excitation({"unbalance_mass": 40.0}, t, V)
+    e = tire.unbalance_excitation({"unbalance_mass_left": 40.0}, t, V)
     F = 0.040 * 0.19 * (V / 0.313) ** 2
+    # |F| from sin^2 + cos^2 of the same angle: round-off only.
     np.testing.assert_allclose(np.hypot(e["F_unb_x"], e["F_unb_z"]), F, rtol=1e-13)
     np.testing.assert_allclose(e["wheel_angle"], V * t / 0.313, rtol=1e-15)
+
+
+@pytest.mark.parametrize("side,left_g,right_g,want_g", [
+    ("left", None, None, 40.0),     # defaults: the shipped case, 40 g on the left
+    ("right", None, None, 0.0),     # ... and the right wheel balanced
+    ("left", 25.0, 70.0, 25.0),     # each side takes its own mass, ignores the other
+    ("right", 25.0, 70.0, 70.0),
+])
+def test_unbalance_mass_of_the_own_side(side, left_g, right_g, want_g):
+    """A tire applies ``unbalance_mass_<side>`` and never the other side's:
+    |F| = m r (V / r_e)^2 with m the mass of its side (zero force when that
+    side is balanced)."""
+    V = 100 / 3.6
+    t = np.linspace(0, 0.5, 501)
+    par = {"side": side}
+    if left_g is not None:
+        par.update(unbalance_mass_left=left_g, unbalance_mass_right=right_g)
+    e = tire.unbalance_excitation(par, t, V)
+    p = tire.DEFAULTS
+    F = 1e-3 * want_g * p["unbalance.radius_m"] * (V / p["tire.rolling_radius_m"]) ** 2
+    amp = np.hypot(e["F_unb_x"], e["F_unb_z"])
+    if want_g == 0.0:
+        assert np.all(amp == 0.0)
+    else:
+        np.testing.assert_allclose(amp, F, rtol=1e-13)   # round-off, as above
+
+
+def test_negative_unbalance_mass_is_rejected():
+    for name in ("unbalance_mass_left", "unbalance_mass_right"):
+        with pytest.raises(tire.TireError, match=f"{name} = -1.0 is out of range"):
+            tire.linearize({name: -1.0}, 10.0)
 
 
 def test_readme_table_is_up_to_date():
