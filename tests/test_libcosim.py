@@ -56,4 +56,10 @@ def test_libcosim_equals_fmpy(fmu_paths, model):
     got = np.array(obs.last_real_values(idx, [vr[n] for n in outputs]))
     ref = _fmpy_run(path, inputs, outputs)
     # Same FMU code and arithmetic, same step sequence: equal to round-off.
-    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-15)
+    # The Suspension's F_rack (the gear's force on the rack) is the small
+    # difference of the stiff shaft's terms (g^2 k_i y against g k_i
+    # theta_c, ~2.6e7 N/m on the rack): its round-off is relative to those
+    # terms, three orders above the force itself.
+    rtol = np.array([1e-9 if (model, n) == ("Suspension", "F_rack") else 1e-12
+                     for n in outputs])
+    np.testing.assert_array_less(np.abs(got - ref), rtol * np.abs(ref) + 1e-15)
