@@ -10,7 +10,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from fmu_helpers import Session
-from fmus.tire.tire import DEFAULTS, DIRECT_DEPENDENCIES, LINEAR_INPUTS, OUTPUTS, linearize
+from fmus.tire.tire import (DEFAULTS, DIRECT_DEPENDENCIES, EXOGENOUS, LINEAR_INPUTS, OUTPUTS,
+                            SIDES, linearize, unbalance_excitation)
 
 OUT = [n for n, *_ in OUTPUTS]
 P = DEFAULTS
@@ -25,6 +26,11 @@ RL = P["tire.unloaded_radius_m"] - P["tire.wheel_load_N"] / KZ
 J = P["parts.wheel.inertia_kgm2[2]"] + P["parts.tire.inertia_kgm2[2]"]
 RU = P["unbalance.radius_m"]
 V120 = 120 / 3.6
+#: FMU value of the Integer parameter ``side`` (1 = left, 2 = right).
+SIDE = {name: i + 1 for i, name in enumerate(SIDES)}
+#: No static unbalance on either side (the shipped defaults put 40 g on the
+#: left wheel): for tests of the tire forces alone.
+BALANCED = {"unbalance_mass_left": 0.0, "unbalance_mass_right": 0.0}
 
 
 @pytest.fixture(scope="module")
@@ -71,8 +77,13 @@ def test_model_description_dependencies_and_units(fmu):
                                      "acceleration"])
         assert deps["Fx"] == sorted(["x_wc", "Fx_ext", "speed", "acceleration"])
         assert deps["wheel_angle"] == [] and deps["My"] == []
-        assert s.var["unbalance_mass"].unit == "g"
-        assert s.var["side"].type == "String"
+        assert s.var["unbalance_mass_left"].unit == s.var["unbalance_mass_right"].unit == "g"
+        assert "unbalance_mass" not in s.var
+        assert (s.var["unbalance_mass_left"].start, s.var["unbalance_mass_right"].start) \
+            == ("40.0", "0.0")
+        side = s.var["side"]
+        assert side.type == "Integer" and side.causality == "parameter"
+        assert (side.start, side.min, side.max) == ("1", "1", "2")
     finally:
         s.close()
 
@@ -94,10 +105,12 @@ def test_direct_feedthrough_without_step(fmu):
 
 # -------------------------------------------------------------- unbalance
 def test_unbalance_amplitude_and_frequency_at_constant_speed(fmu):
-    """40 g at 0.19 m, 120 km/h: |F| = m r omega^2 and f = omega / 2 pi."""
+    """40 g at 0.19 m, 120 km/h: |F| = m r omega^2 and f = omega / 2 pi.
+    No parameters set: the defaults are the shipped case, a left tire with
+    40 g of static unbalance."""
     h, n = 1e-3, 1000
     names = ["F_unb_x", "F_unb_z", "Fx", "Fz", "wheel_angle"]
-    y = _run(fmu, h, n, {"speed": V120}, {"unbalance_mass": 40.0}, names=names)
+    y = _run(fmu, h, n, {"speed": V120}, None, names=names)
     w = V120 / RE
     F = 0.040 * RU * w ** 2
     amp = np.hypot(y[:, 0], y[:, 1])
@@ -111,7 +124,8 @@ def test_unbalance_amplitude_and_frequency_at_constant_speed(fmu):
     f_fit = np.polyfit(t, theta, 1)[0] / (2 * math.pi)
     assert f_fit == pytest.approx(w / (2 * math.pi), rel=1e-12)
     # ... and from the spectrum (peak bin of a 10 s record at 0.1 Hz).
-    y10 = _run(fmu, h, 10000, {"speed": V120}, {"unbalance_mass": 40.0}, names=["F_unb_x"])
+    y10 = _run(fmu, h, 10000, {"speed": V120}, {"unbalance_mass_left": 40.0},
+               names=["F_unb_x"])
     spec = np.abs(np.fft.rfft(y10[:-1, 0] * np.hanning(10000)))
     f_peak = np.fft.rfftfreq(10000, h)[spec.argmax()]
     assert abs(f_peak - w / (2 * math.pi)) <= 0.1
@@ -131,7 +145,7 @@ def test_unbalance_phase_and_tangential_term_during_a_ramp(fmu):
     n = int(round((140 - 40) / 3.6 / a / h))
     phase = 0.7
     names = ["wheel_angle", "F_unb_x", "F_unb_z"]
-    y = _run(fmu, h, n, {}, {"unbalance_mass": 40.0, "unbalance_phase": phase},
+    y = _run(fmu, h, n, {}, {"unbalance_mass_left": 40.0, "unbalance_phase": phase},
              schedule=_ramp(V0, a), names=names)
     t = np.arange(n + 1) * h
     phi = (V0 * t + 0.5 * a * t * t) / RE
@@ -156,7 +170,7 @@ def test_unbalance_phase_and_tangential_term_during_a_ramp(fmu):
 def test_tangential_term_from_standstill(fmu):
     """Starting from rest with a = 3 m/s^2 and the mass at the top: the only
     force is -m r alpha in x (the mass is pushed forward, the wheel back)."""
-    y = _run(fmu, 1e-3, 0, {"acceleration": 3.0}, {"unbalance_mass": 40.0},
+    y = _run(fmu, 1e-3, 0, {"acceleration": 3.0}, {"unbalance_mass_left": 40.0},
              names=["F_unb_x", "F_unb_z"])
     assert y[0, 0] == pytest.approx(-0.040 * RU * 3.0 / RE, rel=1e-14)
     assert y[0, 1] == 0.0
@@ -168,9 +182,9 @@ def test_couple_unbalance_and_radial_force_variation(fmu):
     A cos(phi) in Fz."""
     names = ["F_unb_x", "F_unb_z", "M_unb_x", "M_unb_z", "Mz", "Mx", "F_rfv", "Fz", "wheel_angle"]
     par = {"couple_unbalance_mass": 20.0, "couple_unbalance_spacing": 0.2,
-           "rfv_amplitude": 50.0}
-    yl = _run(fmu, 1e-3, 200, {"speed": V120}, {**par, "side": "left"}, names=names)
-    yr = _run(fmu, 1e-3, 200, {"speed": V120}, {**par, "side": "right"}, names=names)
+           "rfv_amplitude": 50.0, **BALANCED}
+    yl = _run(fmu, 1e-3, 200, {"speed": V120}, {**par, "side": SIDE["left"]}, names=names)
+    yr = _run(fmu, 1e-3, 200, {"speed": V120}, {**par, "side": SIDE["right"]}, names=names)
     w = V120 / RE
     M = 0.2 * 0.020 * RU * w ** 2
     for y in (yl, yr):
@@ -211,7 +225,7 @@ def test_standstill_free_wheel_rolls(fmu):
 def test_camber_sign_at_standstill(fmu, side, s):
     """Camber top outward moves the contact patch inward by r_l camber: the
     carcass pushes it back outward (left +y, right -y)."""
-    y = _run(fmu, 1e-3, 10, {"camber": 1e-3}, {"side": side})
+    y = _run(fmu, 1e-3, 10, {"camber": 1e-3}, {"side": SIDE[side]})
     np.testing.assert_allclose(col(y, "Fy"), s * KY * RL * 1e-3, rtol=1e-14)
 
 
@@ -221,7 +235,9 @@ def test_toe_in_at_speed(fmu, side, s):
     """1 mrad toe-in at 120 km/h: Fy builds up as 1 - exp(-V t / sigma_y) to
     the inward C_alpha toe; Mz = -t_p Fy, Mx = r_l Fy."""
     h, n = 1e-3, 300
-    y = _run(fmu, h, n, {"speed": V120, "toe": 1e-3}, {"side": side})
+    # The left tire carries the default 40 g: Fy has none of it, and Mx,
+    # Mz only the couple unbalance (0 g by default).
+    y = _run(fmu, h, n, {"speed": V120, "toe": 1e-3}, {"side": SIDE[side]})
     t = np.arange(n + 1) * h
     ref = -s * CA * 1e-3 * (1 - np.exp(-V120 * t / (CA / KY)))
     fy = col(y, "Fy")
@@ -235,7 +251,7 @@ def test_longitudinal_slip_sign(fmu):
     """Spin held at V / r_e, wheel centre moving forward at vx relative to
     the vehicle (x_wc ramp): slip kappa = -vx / V, Fx -> C_kappa kappa."""
     V, vx, h, n = 20.0, 0.01, 2e-5, 25000
-    y = _run(fmu, h, n, {"speed": V}, {"spin_mode": "locked"},
+    y = _run(fmu, h, n, {"speed": V}, {"spin_mode": "locked", **BALANCED},
              schedule=lambda t: {"x_wc": vx * t}, names=["Fx"])
     # Zero-order hold of the ramp lags by h / 2: relative error k_x h V / (2 C_kappa).
     assert y[-1, 0] == pytest.approx(-CK * vx / V, rel=1e-3)
@@ -244,9 +260,11 @@ def test_longitudinal_slip_sign(fmu):
 
 def test_two_sides_in_one_process(fmu):
     """Left and right instances live side by side with mirrored lateral
-    response and identical longitudinal/vertical response."""
-    a, b = Session(fmu, "tire_left").init({"side": "left"}), \
-        Session(fmu, "tire_right").init({"side": "right"})
+    response and identical longitudinal/vertical response (the same static
+    unbalance on both sides, 30 g: it acts in the x-z plane, unmirrored)."""
+    same = {"unbalance_mass_left": 30.0, "unbalance_mass_right": 30.0}
+    a, b = Session(fmu, "tire_left").init({"side": SIDE["left"], **same}), \
+        Session(fmu, "tire_right").init({"side": SIDE["right"], **same})
     try:
         inp = {"speed": V120, "toe": 2e-3, "camber": 1e-3, "x_wc": 1e-3, "z_road": 1e-3}
         a.set(inp)
@@ -259,9 +277,34 @@ def test_two_sides_in_one_process(fmu):
             assert ya[OUT.index(name)] == -yb[OUT.index(name)] != 0.0
         for name in ("Fx", "Fz", "wheel_angle"):
             assert ya[OUT.index(name)] == yb[OUT.index(name)]
+        assert ya[OUT.index("F_unb_x")] != 0.0
     finally:
         a.close()
         b.close()
+
+
+def test_one_binding_serves_both_sides(fmu):
+    """Two instances with the default parameters, only ``side`` differs
+    (the shipped main job): the left tire applies unbalance_mass_left (40 g:
+    |F| = m r omega^2), the right one unbalance_mass_right (0 g: no force),
+    and the difference of their Fx, Fz is exactly that unbalance force."""
+    names = ["F_unb_x", "F_unb_z", "Fx", "Fz"]
+    inp = {"speed": V120, "x_wc": 1e-3, "z_road": 1e-3}
+    yl = _run(fmu, 1e-3, 100, inp, {"side": SIDE["left"]}, names=names, name="tire_left")
+    yr = _run(fmu, 1e-3, 100, inp, {"side": SIDE["right"]}, names=names, name="tire_right")
+    F = 0.040 * RU * (V120 / RE) ** 2
+    # |F| from sin^2 + cos^2 of one angle: round-off only.
+    np.testing.assert_allclose(np.hypot(yl[:, 0], yl[:, 1]), F, rtol=1e-13)
+    assert np.all(yr[:, :2] == 0.0)
+    # Fx = k_x (q - x_wc) + F_unb_x: the same carcass term on both sides
+    # (x is not mirrored), so the difference is the unbalance up to the
+    # rounding of a sum of ~1e2 N terms.
+    np.testing.assert_allclose(yl[:, 2] - yr[:, 2], yl[:, 0], rtol=0, atol=1e-12 * F)
+    np.testing.assert_allclose(yl[:, 3] - yr[:, 3], yl[:, 1], rtol=0, atol=1e-12 * F)
+    # Swapped masses: the right tire now carries them.
+    yr2 = _run(fmu, 1e-3, 100, inp, {"side": SIDE["right"], "unbalance_mass_left": 0.0,
+                                     "unbalance_mass_right": 40.0}, names=names)
+    assert np.array_equal(yr2[:, :2], yl[:, :2])
 
 
 # ------------------------------------------------ vs the linear model
@@ -269,16 +312,23 @@ def test_two_sides_in_one_process(fmu):
                                              ("left", "free", 0.0), ("right", "locked", 15.0)])
 def test_fmu_stepping_equals_linearized_model(fmu, side, spin, speed):
     """Held inputs (a step): the FMU's closed-form discretization must equal
-    python-control's response of linearize() (its own matrix exponential)."""
+    python-control's response of linearize() (its own matrix exponential).
+    Default unbalance (40 g on the left, none on the right): the FMU's
+    unbalance forces are fed to the linear model as its exogenous inputs
+    (:func:`unbalance_excitation`, closed form at the sample times); they
+    pass through ``D`` only, so sampling them is exact."""
     h, n = 1e-3, 400
     u = {"z_road": 2e-3, "zdot_road": 0.05, "x_wc": 1e-3, "y_wc": -5e-4, "z_wc": 3e-4,
          "vz_wc": -0.02, "toe": 1.5e-3, "camber": -1e-3, "Fx_ext": 40.0}
+    y = _run(fmu, h, n, {**u, "speed": speed}, {"side": SIDE[side], "spin_mode": spin})
     params = {"side": side, "spin_mode": spin}
-    y = _run(fmu, h, n, {**u, "speed": speed}, params)
     lin = linearize(params, speed)
     sys = control.ss(lin.A, lin.B, lin.C, lin.D)
     T = np.arange(n + 1) * h
-    U = np.array([[u.get(name, 0.0)] * (n + 1) for name in LINEAR_INPUTS])
+    exo = unbalance_excitation(params, T, speed)
+    U = np.array([exo[name] if name in EXOGENOUS else [u.get(name, 0.0)] * (n + 1)
+                  for name in LINEAR_INPUTS])
+    assert (np.abs(U[LINEAR_INPUTS.index("F_unb_x")]).max() > 0) == (side == "left" and speed > 0)
     ref = control.forced_response(sys, T, U).outputs
     worst = 0.0
     for i, name in enumerate(lin.outputs):
@@ -291,7 +341,7 @@ def test_fmu_stepping_equals_linearized_model(fmu, side, spin, speed):
 
 def test_result_independent_of_step_split(fmu):
     inp = {"speed": V120, "toe": 1e-3, "x_wc": 1e-3, "camber": 5e-4}
-    par = {"unbalance_mass": 30.0}
+    par = {"unbalance_mass_left": 30.0}
     a = _run(fmu, 1e-3, 100, inp, par)
     b = _run(fmu, 5e-4, 200, inp, par)
     np.testing.assert_allclose(a, b[::2], rtol=1e-10, atol=1e-12)
@@ -299,7 +349,7 @@ def test_result_independent_of_step_split(fmu):
 
 # ------------------------------------------------------------------ state
 def test_state_roundtrip_bit_for_bit(fmu):
-    s = Session(fmu).init({"unbalance_mass": 40.0})
+    s = Session(fmu).init({"unbalance_mass_left": 40.0})
     try:
         ramp = _ramp(20.0, 2.0)
 
@@ -348,8 +398,10 @@ def test_bad_input_is_an_error_naming_the_variable(fmu, name, value, words):
                                                "allowed"]),
     ("tire.longitudinal_stiffness_N_per_m", 0.0, ["tire.longitudinal_stiffness_N_per_m",
                                                   "allowed"]),
-    ("unbalance_mass", -10.0, ["unbalance_mass", "-10", "allowed"]),
-    ("side", "middle", ["side", "middle", "left", "right"]),
+    ("unbalance_mass_left", -10.0, ["unbalance_mass_left", "-10", "allowed"]),
+    ("unbalance_mass_right", -10.0, ["unbalance_mass_right", "-10", "allowed"]),
+    ("side", 3, ["side", "3", "allowed [1, 2]"]),
+    ("side", 0, ["side", "0", "allowed [1, 2]"]),
     ("tire.wheel_load_N", 2e5, ["loaded radius", "tire.wheel_load_N", "allowed"]),
 ])
 def test_bad_parameter_is_an_error_naming_the_variable(fmu, name, value, words):
