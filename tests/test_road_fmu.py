@@ -133,6 +133,21 @@ def test_model_description(road_fmu):
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     road_class = next(v for v in md.modelVariables if v.name == "road_class")
     assert road_class.type == "String" and road_class.start == "D"
+    seed = next(v for v in md.modelVariables if v.name == "seed")
+    assert seed.type == "Integer" and seed.start == "1"
+
+
+def test_defaults_are_the_main_job_road():
+    """The Road FMU's defaults are the road of the shipped main job (the
+    orchestrator's case parameters: ISO 8608 class D, seed 1, 120 km/h), so
+    an FMU left at its defaults runs the shipped case."""
+    from orchestrator.system import case_parameters
+
+    start = {v.name: v.start for v in Road.VARIABLES if v.causality == "parameter"}
+    main = case_parameters()["road"]
+    assert main["speed_mode"] == start["speed_mode"] == "constant"
+    assert (start["road_class"], start["seed"]) == (main["road_class"], main["seed"]) == ("D", 1)
+    assert start["speed"] == pytest.approx(main["speed"], rel=1e-15)
 
 
 def test_outputs_equal_plain_physics_through_run_up(road_fmu):
