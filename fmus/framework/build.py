@@ -111,8 +111,9 @@ def _toml_to_json(path: Path):
 
 
 def _imported_modules(path: Path, pkg_root: Path):
-    """Files of the staged package that ``path`` imports (relative imports
-    and absolute imports of the package itself)."""
+    """Files of the staged package that ``path`` imports. Only relative
+    imports are followed: the shipped code never names its own package,
+    whose name is only known once it is staged."""
     import ast
 
     here = path.relative_to(pkg_root).with_suffix("").parts[:-1]
