@@ -1,5 +1,7 @@
-"""The built Suspension FMU through fmpy, against the python-control model
-of the same physics (independent integration), plus FMI conformance."""
+"""The built Suspension FMU (Eq. 13 with the steering gear below the
+torsion bar) through fmpy, against the python-control model of the same
+physics (independent integration), against closed-form statics of the
+Eq. 13 model alone, plus FMI conformance."""
 
 import math
 
@@ -11,10 +13,32 @@ from fmpy.validation import validate_fmu
 
 from fmu_helpers import Session
 from fmus.suspension.mcpherson import build_suspension
-from fmus.suspension.statespace import output_names, to_statespace
-from fmus.suspension.vehicle import default_vehicle, set_value
+from fmus.suspension.fmu import GEAR_FIELDS, VARIABLES
+from fmus.suspension.statespace import input_names, output_names, state_space_matrices
+from fmus.suspension.steering_gear import GearParameters, gear_ratio, with_steering_gear
+from fmus.suspension.vehicle import SCHEMA, default_vehicle, set_value
 
-OUT = output_names()
+#: FMU outputs: Eq. 13's, then the gear's (column angle, rate, rack force).
+OUT = output_names() + ["column_angle", "column_rate", "F_rack"]
+#: FMU inputs: Eq. 13's without F_rack, then the torque on the lower column.
+INPUTS = [n for n in input_names() if n != "F_rack"] + ["column_torque"]
+
+
+def _gear(params=None):
+    """GearParameters from the FMU's parameter start values (+ overrides)."""
+    v = {x.name: x.start for x in VARIABLES if x.causality == "parameter"}
+    v.update(params or {})
+    return GearParameters(**{f: v[n] for n, f in GEAR_FIELDS.items()})
+
+
+def _model(vehicle=None, gear=None):
+    """The continuous model of the FMU: Eq. 13 (rolling) with the gear."""
+    return with_steering_gear(state_space_matrices(build_suspension(vehicle, "rolling")),
+                              _gear(gear))
+
+
+def _control(ss):
+    return control.ss(ss.A, ss.B, ss.C, ss.D)
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +65,46 @@ def test_model_description_units_and_dependencies(fmu):
         assert deps["x_left"] == set() and deps["toe_rate_right"] == set()
         assert deps["tie_rod_force_left"] and deps["tie_rod_force_left"] <= inputs
         assert len(s.md.initialUnknowns) == len(s.md.outputs)
+        # The gear's signals: state outputs (the rack force acts through the
+        # gear's states, so no feedthrough anywhere from column_torque).
+        assert [v.name for v in s.md.modelVariables if v.causality == "input"] == INPUTS
+        assert [u.variable.name for u in s.md.outputs] == OUT
+        assert deps["column_angle"] == deps["column_rate"] == deps["F_rack"] == set()
+        assert all("column_torque" not in d for d in deps.values())
+        units = {n: s.var[n].unit for n in ("column_torque", "column_angle", "column_rate",
+                                            "F_rack")}
+        assert units == {"column_torque": "N.m", "column_angle": "rad", "column_rate": "rad/s",
+                         "F_rack": "N"}
+        # The gear's parameters are here, the upper column's (Steering FMU)
+        # and the removed rack-coupling signals are not.
+        names = set(s.var)
+        assert set(GEAR_FIELDS) <= names
+        assert s.var["steering.rack_behind_axle"].type == "Boolean"
+        assert not {k for k in SCHEMA if k.startswith("steering.")} - set(GEAR_FIELDS) & names
+        assert not {n for n in names if n.startswith("rack_coupling")
+                    or n in ("F_rack_rate", "F_rack_accel", "F_rack_column")}
     finally:
         s.close()
+
+
+def test_gear_defaults_equal_shipped_vehicle_file():
+    """The gear parameters start at the [steering] values of
+    default_vehicle.toml with the data set's ranges, and equal the physics'
+    own defaults (GearParameters())."""
+    from fmus.suspension.vehicle import get
+    veh = default_vehicle()
+    table = {v.name: v for v in VARIABLES}
+    for key in GEAR_FIELDS:
+        if key == "steering.rack_behind_axle":
+            continue
+        f = SCHEMA[key]
+        assert table[key].start == get(veh, key), key
+        assert (table[key].min, table[key].max, table[key].exclusive_min) \
+            == (f.lo, f.hi, f.positive), key
+    hp = veh["hardpoints"]
+    assert table["steering.rack_behind_axle"].start == (hp["tie_rod_outer_m"][0]
+                                                        < hp["wheel_centre_m"][0])
+    assert _gear() == GearParameters()
 
 
 def _run(fmu, h, n, inputs, params=None):
@@ -64,10 +126,11 @@ def test_step_response_matches_python_control(fmu):
     (control integrates independently, with its own matrix exponential)."""
     h, n = 1e-3, 200
     y = _run(fmu, h, n, {"Fx_left": 1000.0})
-    sys = to_statespace(build_suspension(condition="rolling"))
+    sys = _control(_model())
     T = np.arange(n + 1) * h
     ref = control.step_response(sys, T, input=0).outputs[:, 0, :].T * 1000.0
-    for name in ("x_left", "vx_left", "toe_left", "rack_y", "x_right"):
+    for name in ("x_left", "vx_left", "toe_left", "rack_y", "x_right", "column_angle",
+                 "F_rack"):
         i = OUT.index(name)
         scale = np.abs(ref[:, i]).max()
         # Both are exact for a step; 1e-8 of the peak covers expm round-off.
@@ -77,10 +140,114 @@ def test_step_response_matches_python_control(fmu):
     assert y[0, i] == pytest.approx(ref[0, i], rel=1e-9)
 
 
+def test_column_torque_step_matches_python_control(fmu):
+    """A held column_torque (the Steering's torsion bar and EPS on the lower
+    column) is a step of the gear's input: the same comparison as for a
+    wheel force, through the column, shaft, pinion and rack."""
+    h, n = 1e-3, 200
+    y = _run(fmu, h, n, {"column_torque": 0.5})
+    ss = _model()
+    T = np.arange(n + 1) * h
+    ref = control.step_response(_control(ss), T, input=ss.inputs.index("column_torque")
+                                ).outputs[:, 0, :].T * 0.5
+    for name in ("column_angle", "column_rate", "F_rack", "rack_y", "rack_vy", "toe_left",
+                 "tie_rod_force_right"):
+        i = OUT.index(name)
+        scale = np.abs(ref[:, i]).max()
+        assert scale > 0, name
+        # Both exact for a step: 1e-8 of the peak covers expm round-off.
+        np.testing.assert_allclose(y[:, i], ref[:, i], rtol=0, atol=1e-8 * scale, err_msg=name)
+    # No feedthrough: nothing moves before the first step.
+    assert np.all(y[0] == 0.0)
+
+
+def _statics(T, gear=None):
+    """Closed-form statics of a torque ``T`` [N m] held on the lower column,
+    from the Eq. 13 model alone (no gear model involved): the column is at
+    rest, so the shaft carries T_i = -T and the gear pushes the rack with
+    F_rack = -g T_i = g T; Eq. 13's DC gain for that rack force gives the
+    rack travel y, and the shaft's twist T_i = k_i (g y - theta_c) the
+    column angle theta_c = g y + T / k_i.  Returns Eq. 13's outputs (a dict)
+    and theta_c [rad]."""
+    p = _gear(gear)
+    g = gear_ratio(p)
+    sus = state_space_matrices(build_suspension(None, "rolling"))
+    u = np.zeros(len(sus.inputs))
+    u[sus.inputs.index("F_rack")] = g * T
+    x = -np.linalg.solve(sus.A, sus.B @ u)
+    y = dict(zip(sus.outputs, sus.C @ x + sus.D @ u))
+    return y, g * y["rack_y"] + T / p.intermediate_shaft, g * T
+
+
+@pytest.mark.parametrize("gear", [None, {"steering.rack_behind_axle": False,
+                                         "steering.intermediate_shaft_Nm_per_rad": 900.0,
+                                         "steering.c_factor_m_per_rev": 0.045}])
+def test_held_column_torque_reaches_the_statics(fmu, gear):
+    """A column torque held for 500 s in ten exact 50 s ZOH steps (no
+    stability limit): the FMU ends at the static deflection -A^-1 B u of
+    with_steering_gear, and at the closed-form statics of the Eq. 13 model
+    alone (:func:`_statics`), with the column at rest.
+
+    Tolerance: the slowest mode decays as exp(-0.084 t) (exp(-42) after
+    500 s), so what is left is round-off of solves with A (condition number
+    ~4e7: 4e7 * 2.2e-16 ~ 1e-8 relative); measured ~3e-11."""
+    T = 0.02                         # [N m]: ~3 mm of rack travel (a soft rack)
+    s = Session(fmu).init(gear)
+    try:
+        s.set({"column_torque": T})
+        for k in range(10):
+            s.fmu.doStep(50.0 * k, 50.0)
+        got = dict(zip(OUT, s.get(OUT)))
+    finally:
+        s.close()
+    ss = _model(gear=gear)
+    u = np.zeros(len(ss.inputs))
+    u[ss.inputs.index("column_torque")] = T
+    x = -np.linalg.solve(ss.A, ss.B @ u)
+    dc = dict(zip(ss.outputs, ss.C @ x + ss.D @ u))
+    eq13, theta_c, f_rack = _statics(T, gear)
+    assert abs(got["rack_y"]) > 1e-4 and abs(got["toe_left"]) > 1e-3   # not a trivial zero
+    for name, want in (("column_angle", theta_c), ("F_rack", f_rack), ("rack_y", eq13["rack_y"]),
+                       ("toe_left", eq13["toe_left"]), ("toe_right", eq13["toe_right"]),
+                       ("tie_rod_force_left", eq13["tie_rod_force_left"])):
+        assert got[name] == pytest.approx(dc[name], rel=1e-8), name
+        assert got[name] == pytest.approx(want, rel=1e-8), name
+    # At rest: rates vanish (relative to a rate scale of 1 rad per second).
+    assert abs(got["column_rate"]) < 1e-8 * abs(theta_c)
+    assert abs(got["rack_vy"]) < 1e-8 * abs(got["rack_y"])
+
+
+def test_rack_side_flips_the_rack_not_the_column(fmu):
+    """rack_behind_axle flips the sign of the gear ratio g: a held column
+    torque then moves the rack (and the rack force) the other way, while
+    the column angle theta_c = g y + T / k_i is the same (g y is even in
+    the sign, y = g T x DC gain) -- checked on the FMU outputs alone."""
+    def statics(behind):
+        s = Session(fmu).init({"steering.rack_behind_axle": behind})
+        try:
+            s.set({"column_torque": 0.02})
+            for k in range(10):
+                s.fmu.doStep(50.0 * k, 50.0)
+            return dict(zip(OUT, s.get(OUT)))
+        finally:
+            s.close()
+
+    a, b = statics(True), statics(False)
+    # Two runs of the same arithmetic up to the signs: round-off of the
+    # solves as above.
+    for name in ("rack_y", "F_rack", "toe_left", "tie_rod_force_left"):
+        assert a[name] == pytest.approx(-b[name], rel=1e-8), name
+    assert a["column_angle"] == pytest.approx(b["column_angle"], rel=1e-8)
+    # Rack behind the axle: a left (positive) column torque moves the rack
+    # towards -y.
+    assert a["column_angle"] > 0 and a["rack_y"] < 0 and b["rack_y"] > 0
+
+
 def test_result_independent_of_step_split(fmu):
     """Exact integration: 2 x 0.5 ms equals 1 x 1 ms at common points."""
-    a = _run(fmu, 1e-3, 50, {"Fz_left": 500.0, "Fx_right": -300.0})
-    b = _run(fmu, 5e-4, 100, {"Fz_left": 500.0, "Fx_right": -300.0})
+    u = {"Fz_left": 500.0, "Fx_right": -300.0, "column_torque": 0.3}
+    a = _run(fmu, 1e-3, 50, u)
+    b = _run(fmu, 5e-4, 100, u)
     np.testing.assert_allclose(a, b[::2], rtol=1e-9, atol=1e-12)
 
 
@@ -92,12 +259,33 @@ def test_parameters_rebuild_the_model(fmu):
     new = list(v["bushings"]["lower_arm_rear"]["translational_N_per_m"])
     new[0] *= 1.5
     y = _run(fmu, 1e-3, 100, {"Fx_left": 1000.0}, params={f"{key}[1]": new[0]})
-    sys = to_statespace(build_suspension(set_value(v, key, new), "rolling"))
+    sys = _control(_model(set_value(v, key, new)))
     ref = control.step_response(sys, np.arange(101) * 1e-3, input=0).outputs[:, 0, :].T * 1e3
     i = OUT.index("x_left")
     np.testing.assert_allclose(y[:, i], ref[:, i], atol=1e-8 * np.abs(ref[:, i]).max())
     y0 = _run(fmu, 1e-3, 100, {"Fx_left": 1000.0})
     assert np.abs(y0[:, i] - y[:, i]).max() > 1e-3 * np.abs(y0[:, i]).max()
+
+
+def test_gear_parameters_rebuild_the_model(fmu):
+    """Gear parameters set through FMI (all six) change the column-torque
+    response exactly as with_steering_gear with the same GearParameters
+    predicts; the defaults respond differently (negative control)."""
+    gear = {"steering.column_inertia_kgm2": 0.02, "steering.intermediate_shaft_Nm_per_rad": 1500.0,
+            "steering.c_factor_m_per_rev": 0.05, "steering.column_damping_Nms_per_rad": 0.3,
+            "steering.rack_damping_Ns_per_m": 5000.0, "steering.rack_behind_axle": False}
+    y = _run(fmu, 1e-3, 100, {"column_torque": 0.5}, params=gear)
+    ss = _model(gear=gear)
+    ref = control.step_response(_control(ss), np.arange(101) * 1e-3,
+                                input=ss.inputs.index("column_torque")).outputs[:, 0, :].T * 0.5
+    for name in ("column_angle", "rack_y", "F_rack"):
+        i = OUT.index(name)
+        # exact for a step: expm round-off only
+        np.testing.assert_allclose(y[:, i], ref[:, i], atol=1e-8 * np.abs(ref[:, i]).max(),
+                                   err_msg=name)
+    y0 = _run(fmu, 1e-3, 100, {"column_torque": 0.5})
+    i = OUT.index("column_angle")
+    assert np.abs(y0[:, i] - y[:, i]).max() > 1e-2 * np.abs(y0[:, i]).max()
 
 
 def test_direct_feedthrough_without_step(fmu):
@@ -173,9 +361,15 @@ def test_bad_input_is_an_error_naming_the_variable(fmu, name, value, words):
 @pytest.mark.parametrize("name,value,words", [
     ("spring.rate_N_per_m", -5.0, ["spring.rate_N_per_m", "-5", "allowed"]),
     ("parts.wheel.mass_kg", 0.0, ["parts.wheel.mass_kg", "allowed"]),
-    # the column force without the steering's Jacobian would drop the shaft
-    ("rack_coupling_column_force", True, ["rack_coupling_column_force",
-                                          "rack_coupling_stiffness", "both are 0"]),
+    # the gear's parameters (GearParameters ranges: > 0, >= 0)
+    ("steering.column_inertia_kgm2", 0.0, ["steering.column_inertia_kgm2", "allowed (0"]),
+    ("steering.intermediate_shaft_Nm_per_rad", -2000.0,
+     ["steering.intermediate_shaft_Nm_per_rad", "-2000", "allowed (0"]),
+    ("steering.c_factor_m_per_rev", 0.0, ["steering.c_factor_m_per_rev", "allowed (0"]),
+    ("steering.column_damping_Nms_per_rad", -0.1,
+     ["steering.column_damping_Nms_per_rad", "-0.1", "allowed [0"]),
+    ("steering.rack_damping_Ns_per_m", -1.0, ["steering.rack_damping_Ns_per_m", "-1",
+                                              "allowed [0"]),
 ])
 def test_bad_parameter_is_an_error_naming_the_variable(fmu, name, value, words):
     s = Session(fmu)
@@ -224,45 +418,3 @@ def test_without_native_loader_errors_are_fatal(tmp_path):
         assert any("Fx_left" in m for m in s.messages)
     finally:
         s.close()
-
-
-def test_rack_coupling_column_force_is_the_held_rack_force_form(fmu):
-    """rack_coupling_column_force: the column's force F_rack_column plus the
-    Jacobian on the suspension's own rack equals the held-force form fed
-    with F_rack = F_rack_column + k y0 + c v0 at every step start (the
-    consistent rack force); a zero column force (negative control) moves
-    the rack differently."""
-    from orchestrator.system import rack_coupling
-
-    k, c = rack_coupling()
-    params = {"rack_coupling_stiffness": k, "rack_coupling_damping": c}
-
-    def run(column, scale=1.0):
-        s = Session(fmu).init({**params, "rack_coupling_column_force": column})
-        try:
-            rows = []
-            for n in range(60):
-                t = n * 1e-3
-                fc = scale * 200.0 * math.sin(40.0 * t)                  # [N]
-                inputs = {"Fx_left": 800.0 * math.sin(90.0 * t),
-                          "F_rack_rate": scale * 8000.0 * math.cos(40.0 * t),
-                          "F_rack_accel": -scale * 320000.0 * math.sin(40.0 * t)}
-                if column:
-                    inputs["F_rack_column"] = fc
-                else:
-                    y0, v0 = s.get(["rack_y", "rack_vy"])
-                    inputs["F_rack"] = fc + k * y0 + c * v0
-                s.set(inputs)
-                s.fmu.doStep(t, 1e-3)
-                rows.append(s.get(["rack_y", "rack_vy", "x_left"]))
-            return np.array(rows)
-        finally:
-            s.close()
-
-    held, column = run(False), run(True)
-    assert np.abs(column[:, 0]).max() > 0
-    # same arithmetic up to the order of two sums: rounding of k y0 (~1e4 N)
-    for i, name in enumerate(["rack_y", "rack_vy", "x_left"]):
-        np.testing.assert_allclose(column[:, i], held[:, i], rtol=0,
-                                   atol=1e-9 * np.abs(held[:, i]).max(), err_msg=name)
-    assert np.abs(run(True, scale=0.0) - column)[:, 0].max() > 1e-3 * np.abs(column[:, 0]).max()
