@@ -60,66 +60,74 @@ def test_default_scheme_matches_monolithic(fmu_paths, reference_10s):
     assert e_t <= 1.5e-3
 
 
-def test_input_derivatives_are_what_makes_the_torque_accurate(fmu_paths):
-    """The same run (2 s, 1 ms) with the Steering's rack inputs held as
-    before (input_derivatives=False: rack_y at the step start, rack_vy at
-    mid-step, a tangent line) is several times less accurate: measured
-    1.14 % vs 0.14 % on 4 s (prototype and co-simulation agree)."""
+def test_input_derivatives_are_supported_but_not_needed(fmu_paths):
+    """The same run (2 s, 1 ms) with the Steering's column inputs held
+    (input_derivatives=False: column_angle at the step start, column_rate
+    at mid-step, a tangent line) is about as accurate as with the cubic
+    from the input derivatives: the torsion bar is soft enough to hold.
+    Measured on these 2 s: 0.101 % with, 0.114 % without; bounds 0.2 %."""
     _, ref = monolithic.simulate(None, CASE, stop_time=2.0, step=1e-3, outputs=[TORQUE])
     with_d = _run(fmu_paths, 2.0, 1e-3)
     without = _run(fmu_paths, 2.0, 1e-3, input_derivatives=False)
     assert with_d.info["input_derivatives"] == {"steering": 2}
     assert without.info["input_derivatives"] == {}
-    assert without.info["evaluation_point"]["steering.rack_vy"] == 0.5
+    assert without.info["evaluation_point"]["steering.column_rate"] == 0.5
     e_with, e_without = (rel_rms(r[TORQUE], ref[TORQUE]) for r in (with_d, without))
     print(f"torque error with derivatives {100 * e_with:.3f} %, without {100 * e_without:.3f} %")
-    assert e_without > 4 * e_with
+    assert e_with <= 2e-3 and e_without <= 2e-3
+    assert np.max(np.abs(with_d[TORQUE] - without[TORQUE])) > 0  # they were sent and used
     system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, 0.01, 1e-3))
     with pytest.raises(MasterError, match="interpolates its inputs"):
-        Master(system, evaluation_point={"steering.rack_vy": 0.0})
-    Master(system, evaluation_point={"steering.rack_vy": 0.0}, input_derivatives=False).close()
+        Master(system, evaluation_point={"steering.column_rate": 0.0})
+    Master(system, evaluation_point={"steering.column_rate": 0.0},
+           input_derivatives=False).close()
 
 
 def test_jacobi_is_stable_at_the_default_step(fmu_paths, reference_10s):
-    """Jacobi (libcosim's scheme) at 1 ms over 10 s stays bounded and near
-    the monolithic run since the Suspension takes the Steering's state-only
-    column force; with the held rack force instead (the Steering's F_rack,
-    evaluated at the previous step's rack position) it diverges.
+    """Plain Jacobi (what libcosim and FMPy do: no extrapolation, no input
+    derivatives) at 1 ms over 10 s stays bounded on the FMUs' own coupling,
+    and extrapolation makes it converge towards the monolithic run.
 
-    Measured: torque 4.5 %, x_left 2.2 % (jacobi + linear; first order in
-    the step, as Jacobi's one-step delay of the tire loop implies).  Bounds
-    at about 1.3x."""
+    What bounds plain Jacobi: every force crossing an FMU boundary (the
+    tires' forces with their 15 Hz unbalance, the column torque) is held
+    over the step, half a step late on average.  Measured figures are in
+    README ("Co-simulation master"); bounds at about 1.2x."""
     t, ref = reference_10s[1e-3]
-    res = _run(fmu_paths, 10.0, 1e-3, algorithm="jacobi", extrapolation="linear")
-    assert res.complete
-    e_t, e_x = rel_rms(res[TORQUE], ref[TORQUE]), rel_rms(res[XL], ref[XL])
-    print(f"jacobi + linear at 1 ms: torque {100 * e_t:.2f} %, x_left {100 * e_x:.2f} %")
-    assert e_t <= 0.06 and e_x <= 0.03
-    case = {k: dict(v) for k, v in CASE.items()}
-    case["suspension"]["rack_coupling_column_force"] = False
-    system = shimmy_system(fmu_paths, None, case, Experiment(0.0, 2.0, 1e-3))
-    held = Master(system, outputs=[TORQUE], algorithm="jacobi", extrapolation="linear").run()
-    n = len(held.time)
-    assert not held.complete or not (
-        np.max(np.abs(held[TORQUE])) < 10 * np.max(np.abs(ref[TORQUE][:n])))
+    errors = {}
+    for ext in ("none", "linear"):
+        res = _run(fmu_paths, 10.0, 1e-3, algorithm="jacobi", extrapolation=ext)
+        assert res.complete
+        errors[ext] = rel_rms(res[TORQUE], ref[TORQUE]), rel_rms(res[XL], ref[XL])
+        print(f"jacobi + {ext} at 1 ms: torque {100 * errors[ext][0]:.2f} %, "
+              f"x_left {100 * errors[ext][1]:.2f} %")
+    assert errors["none"][0] <= JACOBI_NONE[0] * 1.2 and errors["none"][1] <= JACOBI_NONE[1] * 1.2
+    assert errors["linear"][0] <= JACOBI_LINEAR[0] * 1.2
+    assert errors["linear"][1] <= JACOBI_LINEAR[1] * 1.2
+
+
+#: Measured relative RMS errors (torque, x_left) at 1 ms over 10 s
+#: (benchmarks/accuracy_table.py).
+JACOBI_NONE = (0.171, 0.0553)
+JACOBI_LINEAR = (0.0479, 0.0199)
 
 
 @pytest.mark.parametrize("algorithm, bound, stale_min", [
-    ("gauss-seidel", 0.005, 0.03),   # measured 0.28 % consistent, 5.1 % as read
-    ("jacobi", 0.10, 0.40),          # measured 7.1 % consistent, 61 % as read
+    ("gauss-seidel", 0.005, 0.015),  # measured 0.27 % consistent, 2.16 % as read
+    ("jacobi", 0.09, 0.08),          # measured 7.2 % consistent, 8.7 % as read
 ])
 def test_recorded_feedthrough_outputs_are_consistent(fmu_paths, algorithm, bound, stale_min):
     """The Suspension's tie-rod forces depend directly on the tire forces
-    and the rack force, which are only known at t_n+1 after the Suspension
-    stepped: recorded as read after its doStep they lag; the master reads
-    them again at the recording point with the newest inputs.  The
-    dynamics are untouched (the torque is bit-identical either way)."""
+    and the column torque, which are only known at t_n+1 after the
+    Suspension stepped: recorded as read after its doStep they lag; the
+    master reads them again at the recording point with the newest inputs.
+    The dynamics are untouched (a state-only output, the wheel-centre x, is
+    bit-identical either way)."""
     tie = "suspension.tie_rod_force_left"
-    _, ref = monolithic.simulate(None, CASE, stop_time=2.0, step=1e-3, outputs=[TORQUE, tie])
+    _, ref = monolithic.simulate(None, CASE, stop_time=2.0, step=1e-3, outputs=[XL, tie])
     system = shimmy_system(fmu_paths, None, CASE, Experiment(0.0, 2.0, 1e-3))
     runs = {}
     for consistent in (True, False):
-        m = Master(system, algorithm=algorithm, outputs=[TORQUE, tie],
+        m = Master(system, algorithm=algorithm, outputs=[XL, tie],
                    consistent_outputs=consistent)
         assert ("suspension" in m.info["consistent_outputs"]) is consistent
         runs[consistent] = m.run()
@@ -127,7 +135,7 @@ def test_recorded_feedthrough_outputs_are_consistent(fmu_paths, algorithm, bound
     e_old = rel_rms(runs[False][tie], ref[tie])
     print(f"{algorithm}: tie-rod force {100 * e_new:.2f} % consistent, {100 * e_old:.2f} % as read")
     assert e_new <= bound and e_old >= stale_min
-    np.testing.assert_array_equal(runs[True][TORQUE], runs[False][TORQUE])
+    np.testing.assert_array_equal(runs[True][XL], runs[False][XL])
 
 
 def test_consistent_recording_never_changes_the_dynamics(fmu_paths):
@@ -143,22 +151,23 @@ def test_consistent_recording_never_changes_the_dynamics(fmu_paths):
     tl = base.component("tire_left")
     comps.append(Component("sink", tl.source, dict(tl.parameters)))
     cons = [c for c in base.connections if "steering" not in (c.start, c.end)]
-    cons += [Connection("tire_left", "Mz", "steering", "rack_vy"),
-             Connection("steering", "F_rack", "sink", "Fx_ext")]
+    cons += [Connection("tire_left", "Mz", "steering", "column_angle"),
+             Connection("steering", "column_torque", "sink", "Fx_ext")]
     system = System(base.name, comps, cons, base.experiment)
     order = ["road", "tire_left", "suspension", "tire_right", "steering", "sink"]
     runs = {}
+    wheel = "steering.steering_wheel_angle"  # state only: shows the dynamics
     for consistent in (True, False):
-        m = Master(system, outputs=[TORQUE, "tire_left.Mz", "sink.Fx"], order=order,
+        m = Master(system, outputs=[wheel, "tire_left.Mz", "sink.Fx"], order=order,
                    consistent_outputs=consistent)
         if consistent:
             assert m.by_name["steering"].skip_pre
             assert {"tire_left", "steering"} <= set(m.info["consistent_outputs"])
         runs[consistent] = m.run()
-    np.testing.assert_array_equal(runs[True][TORQUE], runs[False][TORQUE])
+    np.testing.assert_array_equal(runs[True][wheel], runs[False][wheel])
     assert np.max(np.abs(runs[True]["sink.Fx"] - runs[False]["sink.Fx"])) > 0
     # nothing is re-read when no recorded output has direct feedthrough
-    m = Master(base, algorithm="jacobi", outputs=[TORQUE, XL])
+    m = Master(base, algorithm="jacobi", outputs=[wheel, XL])
     assert m.info["consistent_outputs"] == {}
     m.close()
 
@@ -167,11 +176,11 @@ def test_consistent_recording_never_changes_the_dynamics(fmu_paths):
         multirate.component(name).step_ratio = 2
     runs = {}
     for consistent in (True, False):
-        m = Master(multirate, outputs=[TORQUE, "tire_left.Fx"], consistent_outputs=consistent)
+        m = Master(multirate, outputs=[wheel, "tire_left.Fx"], consistent_outputs=consistent)
         if consistent:
             assert "tire_left" in m.info["consistent_outputs"]
         runs[consistent] = m.run()
-    np.testing.assert_array_equal(runs[True][TORQUE], runs[False][TORQUE])
+    np.testing.assert_array_equal(runs[True][wheel], runs[False][wheel])
     assert np.max(np.abs(runs[True]["tire_left.Fx"] - runs[False]["tire_left.Fx"])) > 0
 
 
@@ -384,32 +393,29 @@ def test_held_input_evaluation_points_come_from_the_fmu_annotations(fmu_paths, t
             m.close()
 
     ep = evaluation_points(fmu_paths)
-    assert {k: v for k, v in ep.items() if v != 0.5} == {
-        "suspension.F_rack": 0.0, "suspension.F_rack_rate": 0.0,
-        "suspension.F_rack_accel": 0.0, "suspension.F_rack_column": 0.0,
-        "steering.rack_y": 0.0}
-    assert ep["steering.rack_vy"] == 0.5 and ep["tire_left.z_road"] == 0.5
+    assert {k: v for k, v in ep.items() if v != 0.5} == {"steering.column_angle": 0.0}
+    assert ep["steering.column_rate"] == 0.5 and ep["tire_left.z_road"] == 0.5
     # instance.variable overrides the annotation
-    assert evaluation_points(fmu_paths, evaluation_point={"suspension.F_rack": 0.25})[
-        "suspension.F_rack"] == 0.25
+    assert evaluation_points(fmu_paths, evaluation_point={"steering.column_angle": 0.25})[
+        "steering.column_angle"] == 0.25
 
     def strip(xml):
         out, n = re.subn(r"\s*<Annotations>.*?</Annotations>", "", xml, flags=re.S)
-        assert n == 4  # F_rack, F_rack_rate, F_rack_accel, F_rack_column
+        assert n == 2  # column_angle, column_rate
         return out
 
     paths = dict(fmu_paths)
-    paths["Suspension"] = _rewrite_model_description(fmu_paths["Suspension"],
-                                                     tmp_path / "Suspension.fmu", strip)
+    paths["Steering"] = _rewrite_model_description(fmu_paths["Steering"],
+                                                   tmp_path / "Steering.fmu", strip)
     ep = evaluation_points(paths)
-    assert ep["suspension.F_rack"] == 0.5 and ep["steering.rack_y"] == 0.0
+    assert ep["steering.column_angle"] == 0.5
 
     def garble(xml):
         out, n = re.subn(r'evaluationPoint="0\.0"', 'evaluationPoint="1.5"', xml, count=1)
         assert n == 1
         return out
 
-    paths["Suspension"] = _rewrite_model_description(fmu_paths["Suspension"],
-                                                     tmp_path / "Garbled.fmu", garble)
-    with pytest.raises(MasterError, match=r"evaluationPoint='1\.5' on 'F_rack'.*0\.\.1"):
+    paths["Steering"] = _rewrite_model_description(fmu_paths["Steering"],
+                                                   tmp_path / "Garbled.fmu", garble)
+    with pytest.raises(MasterError, match=r"evaluationPoint='1\.5' on 'column_angle'.*0\.\.1"):
         evaluation_points(paths)
