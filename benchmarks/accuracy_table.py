@@ -16,11 +16,10 @@ Not a test (it takes several minutes): run it as
   ``--stability-steps`` whose ``--stability-time`` run (default 2 s) stays
   bounded (``max |torque|`` below 10x the monolithic one);
 * evaluation point: the gauss-seidel + linear error at 1 ms for the
-  Suspension/Tire held inputs evaluated at 0, 0.5 and 1 of the step (the
-  Suspension's rack-coupling inputs stay at the step start);
+  Suspension/Tire held inputs evaluated at 0, 0.5 and 1 of the step;
 * input derivatives: gauss-seidel + linear/quadratic at 1 ms with the
-  Steering's rack inputs held (``input_derivatives=False``: rack_y at the
-  step start, rack_vy at mid-step) instead of interpolated.
+  Steering's column inputs held (``input_derivatives=False``: column_angle
+  at the step start, column_rate at mid-step) instead of interpolated.
 
 The table goes to stdout, the figures to ``benchmarks/results/accuracy.json``
 (written atomically).  ``--fmu-dir DIR`` uses pre-built FMUs (default: the
@@ -41,15 +40,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fmus.suspension.fmu import EVALUATION_POINTS as SUSPENSION_HELD  # noqa: E402
 from orchestrator import monolithic  # noqa: E402
 from orchestrator.master import ALGORITHMS, EXTRAPOLATIONS, Master, atomic_write_text  # noqa: E402
 from orchestrator.system import Experiment, case_parameters, shimmy_system  # noqa: E402
 
 OUTPUTS = ["steering.steering_torque", "suspension.x_left"]
-# the Suspension inputs that its HeldInput annotations ask to sample at the
-# step start (its rack coupling): declared once, in the FMU's variable table
-RACK_COUPLING_INPUTS = tuple(SUSPENSION_HELD)
 STEPS = [2e-3, 1e-3, 5e-4, 2.5e-4]
 
 
@@ -146,9 +141,6 @@ def main(argv=None):
     evals = {}
     for theta in (0.0, 0.5, 1.0):
         ep = {"suspension": theta, "tire_left": theta, "tire_right": theta}
-        # the rack-coupling inputs stay at the step start, as the Suspension
-        # asks (HeldInput annotations): the coupling extrapolates them itself
-        ep.update({f"suspension.{n}": 0.0 for n in RACK_COUPLING_INPUTS})
         res, _ = cosim(paths, case, T, 1e-3, "gauss-seidel", "linear", ep)
         ok = bounded(res, refs[1e-3])
         evals[str(theta)] = rel_rms(res[OUTPUTS[0]], refs[1e-3][OUTPUTS[0]]) if ok else None
