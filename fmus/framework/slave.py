@@ -367,40 +367,45 @@ class TableSlave(Fmi2Slave):
 
     def _save(self):
         """What a failed step or refresh puts back: the state arrays and the
-        computed values (outputs, locals)."""
-        arrays = {}
+        computed values (outputs, locals).  Runs at every step: kept to a
+        few microseconds."""
+        arrays = []
         for name in self.state_arrays:
             x = getattr(self, name, None)
-            arrays[name] = x.copy() if isinstance(x, (np.ndarray, list, dict)) else x
+            arrays.append(x.copy() if isinstance(x, (np.ndarray, list, dict)) else x)
         vals = self.values
         return arrays, [vals[n] for n in self._computed], self._stale
 
     def _restore(self, saved):
         arrays, computed, stale = saved
-        for name, x in arrays.items():
+        for name, x in zip(self.state_arrays, arrays):
             setattr(self, name, x)
         self.values.update(zip(self._computed, computed))
         self._stale = stale
 
     def _check_finite(self, when):
-        """Raise if an output or state array is not finite."""
+        """Raise if an output or state array is not finite.  A sum is finite
+        only if every term is (the exact search runs only when it is not: a
+        sum of finite terms can also overflow)."""
         vals = self.values
         if not math.isfinite(sum(map(vals.__getitem__, self._real_outputs))):
-            for name in self._real_outputs:  # find it (a finite sum can overflow)
+            for name in self._real_outputs:
                 if not math.isfinite(vals[name]):
                     raise FmuInputError(f"output {name} would become {vals[name]!r} {when} "
                                         "(unstable step or invalid inputs)")
         for name in self.state_arrays:
             x = getattr(self, name, None)
-            if isinstance(x, np.ndarray) and x.dtype.kind in "fc":
-                bad = not np.isfinite(x).all()
-            elif isinstance(x, float):
-                bad = not math.isfinite(x)
-            else:
+            if isinstance(x, np.ndarray):
+                if x.dtype.kind not in "fc":
+                    continue
+                # a Python sum of a short vector costs less than numpy's call
+                total = sum(x.tolist()) if x.ndim == 1 and x.size <= 64 else x.sum()
+                if math.isfinite(total) or np.isfinite(x).all():
+                    continue
+            elif not isinstance(x, float) or math.isfinite(x):
                 continue
-            if bad:
-                raise FmuInputError(f"the state {name} would become non-finite {when} "
-                                    "(unstable step or invalid inputs)")
+            raise FmuInputError(f"the state {name} would become non-finite {when} "
+                                "(unstable step or invalid inputs)")
 
     def _refresh(self):
         """Outputs from the current inputs (FEEDTHROUGH, after a set).  Non-
