@@ -1,7 +1,10 @@
-"""The built Steering FMU through fmpy against independent truth (the
-closed-form 2-DOF frequency response and statics), FMI conformance, state
-handling, several instances, bad input; plus plain-physics tests of
-``fmus/steering/steering.py``."""
+"""The built Steering FMU (the upper column: steering wheel, hands,
+torsion bar, EPS law, driven by the lower-column angle) through fmpy
+against independent truth (the closed-form 1-DOF frequency response and
+statics), FMI conformance, the step-end outputs, state handling, several
+instances, bad input; plus plain-physics tests of
+``fmus/steering/steering.py`` (the upper column and the whole-column
+reference)."""
 
 import ast
 import math
@@ -17,18 +20,19 @@ from fmpy.validation import validate_fmu
 
 from fmu_helpers import Session
 from fmus.steering.fmu import PARAMETER_FIELDS, VARIABLES, Steering
-from fmus.steering.steering import (OUTPUTS, SteeringIntegrator, SteeringParameterError,
-                                    SteeringParameters, foh_error_bound, frequency_response,
-                                    gear_ratio, state_space)
+from fmus.steering.steering import (FEEDTHROUGH_STRUCTURE, OUTPUTS, SteeringIntegrator,
+                                    SteeringParameterError, SteeringParameters, foh_error_bound,
+                                    frequency_response, gear_ratio, state_space,
+                                    upper_state_space)
 
 OUT = [n for n, _, _ in OUTPUTS]
 STEERING_DIR = Path(__file__).resolve().parent.parent / "fmus" / "steering"
 
-#: EPS on, driver hands on, rack ahead of the axle, more column damping (so
-#: the velocity input matters): every term of the model is exercised.
+#: EPS on, driver hands on (stiffness, damping, arm inertia), more wheel
+#: damping: every term of the upper column is exercised.
 VARIANT = {"steering.eps_assist_gain": 2.0, "steering.hand_stiffness_Nm_per_rad": 20.0,
            "steering.hand_damping_Nms_per_rad": 0.5, "steering.hand_inertia_kgm2": 0.02,
-           "steering.column_damping_Nms_per_rad": 0.5, "steering.rack_behind_axle": False}
+           "steering.wheel_damping_Nms_per_rad": 0.3}
 
 
 def _params(fmu_values=None):
@@ -38,21 +42,33 @@ def _params(fmu_values=None):
     return SteeringParameters(**{f: v[n] for n, f in PARAMETER_FIELDS.items()})
 
 
-def _rack_jacobian(p):
-    """Closed-form dF_rack/d rack_y [N/m] and dF_rack/d rack_vy [N s/m]."""
-    g = gear_ratio(p)
-    return (-g * g * p.intermediate_shaft,
-            -g * g * p.column_damping - p.rack_damping)
+def _wheel(p, s):
+    """Closed-form theta_sw / theta_c of the upper column at Laplace ``s``:
+    k_t / ((J_sw + J_h) s^2 + (c_sw + c_h) s + k_t + k_h)."""
+    return p.torsion_bar / ((p.wheel_inertia + p.hand_inertia) * s * s
+                            + (p.wheel_damping + p.hand_damping) * s
+                            + p.torsion_bar + p.hand_stiffness)
+
+
+def _closed_form(p, f_hz):
+    """Closed-form response of every output per unit column angle (the
+    torsion bar twists by theta_sw - theta_c = (H_w - 1) theta_c)."""
+    s = 2j * math.pi * np.asarray(f_hz, dtype=float)
+    hw = _wheel(p, s)
+    kt, a = p.torsion_bar, 1.0 + p.eps_gain
+    return {"steering_torque": kt * (hw - 1.0), "column_torque": a * kt * (hw - 1.0),
+            "steering_wheel_angle": hw, "steering_wheel_rate": s * hw,
+            "steering_wheel_acceleration": s * s * hw}
 
 
 def _drive_column(s, steps=30):
-    """Move the rack as a 60 rad/s sinusoid for ``steps`` 1 ms steps (a
-    non-trivial column state); returns the rack_y [m], rack_vy [m/s] set
-    last."""
+    """Move the column as a 60 rad/s sinusoid for ``steps`` 1 ms steps (a
+    non-trivial wheel state); returns the column_angle [rad], column_rate
+    [rad/s] set last."""
     for k in range(steps):
         t = k * 1e-3
-        y, v = 1e-3 * math.sin(60 * t), 6e-2 * math.cos(60 * t)
-        s.set({"rack_y": y, "rack_vy": v})
+        y, v = 0.1 * math.sin(60 * t), 6.0 * math.cos(60 * t)
+        s.set({"column_angle": y, "column_rate": v})
         s.fmu.doStep(t, 1e-3)
     return y, v
 
@@ -64,14 +80,9 @@ def fmu(fmu_paths):
 
 # ------------------------------------------------------------ (a) FRF
 def _characteristic_roots(p):
-    """Roots of Delta(s) = Z_c Z_w - (1+G) k_t^2 (closed-form 2-DOF)."""
-    a = 1.0 + p.eps_gain
-    zc = [p.column_inertia, p.column_damping, p.intermediate_shaft + a * p.torsion_bar]
-    zw = [p.wheel_inertia + p.hand_inertia, p.wheel_damping + p.hand_damping,
-          p.torsion_bar + p.hand_stiffness]
-    delta = np.polymul(zc, zw)
-    delta[-1] -= a * p.torsion_bar ** 2
-    return np.roots(delta)
+    """Roots of Z_w(s) = (J_sw + J_h) s^2 + (c_sw + c_h) s + k_t + k_h."""
+    return np.roots([p.wheel_inertia + p.hand_inertia, p.wheel_damping + p.hand_damping,
+                     p.torsion_bar + p.hand_stiffness])
 
 
 def _fit_steady_state(t, y, w, roots):
@@ -92,12 +103,15 @@ def _fit_steady_state(t, y, w, roots):
     return coef[0] - 1j * coef[1], np.sqrt(np.mean(resid ** 2))
 
 
+
+
 def _run_sine(fmu, f_hz, h, T, Y, params=None):
-    """Drive rack_y = Y sin(w t), rack_vy = Y w cos(w t) (set at each
-    communication point), outputs read at the same point after the set."""
+    """Drive column_angle = Y sin(w t), column_rate = Y w cos(w t) (set at
+    each communication point), outputs read at the same point after the
+    set."""
     s = Session(fmu).init(params)
     try:
-        vr_in = [s.vr["rack_y"], s.vr["rack_vy"]]
+        vr_in = [s.vr["column_angle"], s.vr["column_rate"]]
         vr_out = [s.vr[n] for n in OUT]
         w = 2 * math.pi * f_hz
         n = int(round(T / h))
@@ -118,30 +132,34 @@ CASES = [("default", None, 5.0), ("default", None, 15.0), ("default", None, 30.0
 
 @pytest.mark.parametrize("label,params,f_hz", CASES, ids=[f"{c[0]}-{c[2]:g}Hz" for c in CASES])
 def test_sine_response_matches_analytic_frf(fmu, label, params, f_hz):
-    """Steady-state amplitude and phase of the torsion-bar torque and the
-    steering-wheel acceleration vs the closed-form frequency response.
+    """Steady-state amplitude and phase of the torsion-bar and column
+    torques, the steering-wheel angle and acceleration vs the closed-form
+    1-DOF frequency response theta_sw / theta_c = k_t / ((J_sw + J_h) s^2
+    + (c_sw + c_h) s + k_t + k_h) (:func:`_closed_form`).
 
-    Error budget: the FMU integrates exactly for the rack moving along the
-    tangent y0 + v0 tau over each step, so the only error is the input's:
-    at most (w h)^2 / 2 of Y in displacement and (w h) of w Y in velocity
-    (:func:`foh_error_bound`).  The wheel is driven through
-    (k_i + c_c s) g, so the displacement and velocity shares of the drive
-    are k_i / |k_i + c_c j w| and c_c w / |k_i + c_c j w|; the bound is
-    the sum of the products, x1.2 for the input error's sampling-band
-    content (near 1/h >= 10 kHz, attenuated > 100x by the 2-DOF roll-off).
-    It bounds the complex relative error, hence both the amplitude ratio
-    and the phase [rad].  Measured: 0.3 to 0.4 of the bound (1.0e-4 at
-    30 Hz with the defaults, almost all of it in amplitude)."""
-    h, T, Y = 1e-4, 0.5, 1e-4
+    Error budget: the FMU integrates exactly for the column moving along
+    the tangent y0 + v0 tau over each step, so the only error is the
+    input's: at most (w h)^2 / 2 of Y in displacement
+    (:func:`foh_error_bound`; the rate enters only through that tangent,
+    the wheel is driven by the angle through k_t).  That bounds the
+    relative error of theta_sw; the torques see theta_sw - theta_c with
+    theta_c exact at the sample (set before the read), so their relative
+    bound is scaled by |H_w| / |H_w - 1|.  x1.2 for the input error's
+    sampling-band content (near 1/h = 10 kHz, attenuated by the wheel's
+    roll-off).  It bounds the complex relative error, hence both the
+    amplitude ratio and the phase [rad]."""
+    h, T, Y = 1e-4, 0.5, 1e-3
     p = _params(params)
     t, rows = _run_sine(fmu, f_hz, h, T, Y, params)
     w = 2 * math.pi * f_hz
-    H = frequency_response(p, f_hz)
-    ey, ev = foh_error_bound(f_hz, h)
-    drive = abs(p.intermediate_shaft + 1j * w * p.column_damping)
-    bound = 1.2 * (ey * p.intermediate_shaft / drive + ev * p.column_damping * w / drive)
+    H = _closed_form(p, f_hz)
+    hw = H["steering_wheel_angle"]
+    ey, _ = foh_error_bound(f_hz, h)
     roots = _characteristic_roots(p)
-    for name in ("steering_torque", "steering_wheel_acceleration", "steering_wheel_angle"):
+    for name in ("steering_torque", "column_torque", "steering_wheel_angle",
+                 "steering_wheel_acceleration"):
+        torque = name.endswith("_torque")
+        bound = 1.2 * ey * (abs(hw) / abs(hw - 1.0) if torque else 1.0)
         amp, rms_resid = _fit_steady_state(t, rows[:, OUT.index(name)], w, roots)
         measured = amp / (-1j * Y)          # input Y sin(w t) = Re(-j Y e^{jwt})
         rel = abs(measured / H[name] - 1.0)
@@ -160,65 +178,100 @@ def test_validate_zero_problems(fmu):
 
 
 def test_model_description_dependencies_and_units(fmu):
+    """The torsion bar transmits the column angle directly (the torques and
+    the wheel acceleration); the wheel's angle and rate are states only.
+    Only the upper column's parameters are here: the gear's belong to the
+    Suspension FMU."""
+    from fmus.suspension.fmu import GEAR_FIELDS
+
     s = Session(fmu)
     try:
         deps = {u.variable.name: {d.name for d in (u.dependencies or [])} for u in s.md.outputs}
-        assert deps == {"F_rack": {"rack_y", "rack_vy"}, "steering_torque": set(),
+        assert deps == {"steering_torque": {"column_angle"}, "column_torque": {"column_angle"},
                         "steering_wheel_angle": set(), "steering_wheel_rate": set(),
-                        "steering_wheel_acceleration": set(),
-                        "F_rack_rate": {"rack_y", "rack_vy"},
-                        "F_rack_accel": {"rack_y", "rack_vy"}, "F_rack_column": set()}
+                        "steering_wheel_acceleration": {"column_angle"}}
+        assert [v.name for v in s.md.modelVariables if v.causality == "input"] \
+            == ["column_angle", "column_rate"]
         assert all(v.unit for v in s.md.modelVariables if v.type == "Real")
-        assert s.var["steering.c_factor_m_per_rev"].unit == "m/rev"
+        assert (s.var["column_angle"].unit, s.var["column_rate"].unit,
+                s.var["column_torque"].unit) == ("rad", "rad/s", "N.m")
+        assert s.var["steering.torsion_bar_Nm_per_rad"].unit == "N.m/rad"
+        params = {v.name for v in s.md.modelVariables if v.causality == "parameter"}
+        assert params == set(PARAMETER_FIELDS)
+        assert not params & set(GEAR_FIELDS)
+        assert not {"rack_y", "rack_vy", "F_rack", "F_rack_rate", "F_rack_accel",
+                    "F_rack_column"} & set(s.var)
         assert s.md.coSimulation.canGetAndSetFMUstate
         assert s.md.coSimulation.canSerializeFMUstate
     finally:
         s.close()
 
 
-def test_held_rack_force_derivatives(fmu):
-    """F_rack_rate and F_rack_accel are the time derivatives of F_rack with
-    the rack held: checked by finite differences of the FMU's own output
-    over tiny steps (independent of how they are computed)."""
-    s = Session(fmu).init()
+def test_outputs_after_a_step_use_the_column_angle_at_the_step_end(fmu):
+    """After a doStep and until new inputs are set, the torsion-bar torque
+    is k_t (theta_sw - (y0 + v0 h)), the column where the step's tangent
+    took it (a Jacobi master reading before it sets gets the torque at the
+    step end, not one with a column angle a step old); the column torque is
+    (1 + G) times it, the wheel acceleration uses the same angle.  A read
+    repeated before any set gives the same values; setting new inputs then
+    uses the new angle."""
+    p = _params(VARIANT)
+    kt, a, jw = p.torsion_bar, 1.0 + p.eps_gain, p.wheel_inertia + p.hand_inertia
+    h = 1e-3
+    s = Session(fmu).init(VARIANT)
     try:
         _drive_column(s)
-        s.set({"rack_vy": 0.0})  # rack held at its current position from here
-        f0, rate, acc = s.get(["F_rack", "F_rack_rate", "F_rack_accel"])
-        d = 1e-5
-        s.fmu.doStep(0.03, d)
-        f1 = s.get(["F_rack"])[0]
-        s.fmu.doStep(0.03 + d, d)
-        f2 = s.get(["F_rack"])[0]
-        # Differences over 1e-5 s: O(d) and O(d^2) terms far below the tolerances.
-        assert (f1 - f0) / d == pytest.approx(rate + acc * d / 2, rel=1e-3)
-        assert (f2 - 2 * f1 + f0) / d ** 2 == pytest.approx(acc, rel=2e-2)
+        y0, v0 = 0.05, -2.0
+        s.set({"column_angle": y0, "column_rate": v0})
+        s.fmu.doStep(0.03, h)
+        tq, tc, ang, rate, acc = s.get(OUT)
+        y_end = y0 + v0 * h
+        # Products and sums of O(1e2) numbers: round-off only.
+        assert tq == pytest.approx(kt * (ang - y_end), rel=1e-12)
+        assert tc == pytest.approx(a * kt * (ang - y_end), rel=1e-12)
+        assert acc == pytest.approx((-kt * (ang - y_end) - p.hand_stiffness * ang
+                                     - (p.wheel_damping + p.hand_damping) * rate) / jw,
+                                    rel=1e-12)
+        # ... and not the stale input: the difference is k_t v0 h = 0.2 N m.
+        assert abs(tq - kt * (ang - y0)) == pytest.approx(kt * abs(v0) * h, rel=1e-9)
+        assert s.get(OUT) == [tq, tc, ang, rate, acc]      # a second read: the same
+        y1 = 0.04
+        s.set({"column_angle": y1})
+        tq1, tc1, ang1, _, _ = s.get(OUT)
+        assert ang1 == ang
+        assert tq1 == pytest.approx(kt * (ang - y1), rel=1e-12)
+        assert tc1 == pytest.approx(a * kt * (ang - y1), rel=1e-12)
     finally:
         s.close()
 
 
-def test_column_force_is_the_rack_force_without_its_rack_terms(fmu):
-    """F_rack = F_rack_column + k rack_y + c rack_vy with the closed-form
-    Jacobian k = -g^2 k_i, c = -g^2 c_c - c_r; F_rack_column moves with the
-    column state only (a set of the rack inputs leaves it alone)."""
-    ky, kv = _rack_jacobian(_params())
+def test_step_end_angle_follows_the_input_derivatives(fmu):
+    """With column acceleration a and jerk j (the derivatives of
+    column_rate), the column at the step end is y0 + v0 h + a h^2 / 2 +
+    j h^3 / 6, and the torque after the step uses it."""
+    p = _params()
+    h, y0, v0, acc, jerk = 2e-3, 0.02, 0.5, -40.0, 6000.0
     s = Session(fmu).init()
     try:
-        y, v = _drive_column(s)
-        f, fc = s.get(["F_rack", "F_rack_column"])
-        assert abs(fc) > 1.0  # the column carries force: not a trivial identity
-        assert f == pytest.approx(fc + ky * y + kv * v, rel=1e-9)
-        s.set({"rack_y": 2e-3, "rack_vy": -0.1})
-        assert s.get(["F_rack_column"])[0] == fc
+        s.set({"column_angle": y0, "column_rate": v0})
+        vr = s.vr["column_rate"]
+        s.fmu.setRealInputDerivatives([vr, vr], [1, 2], [acc, jerk])
+        s.fmu.doStep(0.0, h)
+        tq, _, ang, _, _ = s.get(OUT)
+        y_end = y0 + v0 * h + acc * h * h / 2 + jerk * h ** 3 / 6
+        assert tq == pytest.approx(p.torsion_bar * (ang - y_end), rel=1e-12)
+        # the cubic's share is visible: |k_t (a h^2/2 + j h^3/6)| = 7.2e-3 N m,
+        # 1e9 times the round-off of the assertion above
+        assert abs(tq - p.torsion_bar * (ang - y0 - v0 * h)) > 5e-3
     finally:
         s.close()
 
 
 # ------------------------------------------------------------ input derivatives
 def _cubic(t):
-    """Rack motion y = c0 + c1 t + c2 t^2/2 + c3 t^3/6 [m] and its
-    derivatives (velocity, acceleration, jerk) at ``t`` [s]."""
-    c0, c1, c2, c3 = 2e-4, 3e-3, -0.4, 60.0
+    """Column motion y = c0 + c1 t + c2 t^2/2 + c3 t^3/6 [rad] and its
+    derivatives (rate, acceleration, jerk) at ``t`` [s]."""
+    c0, c1, c2, c3 = 0.02, 0.3, -40.0, 6000.0
     return (c0 + c1 * t + c2 * t * t / 2 + c3 * t ** 3 / 6, c1 + c2 * t + c3 * t * t / 2,
             c2 + c3 * t, c3)
 
@@ -226,16 +279,16 @@ def _cubic(t):
 def _run_cubic(fmu, h, T, derivatives=True):
     s = Session(fmu).init(VARIANT)
     try:
-        vr_v = s.vr["rack_vy"]
+        vr_v = s.vr["column_rate"]
         n = int(round(T / h))
         for k in range(n):
             t = k * h
             y, v, a, j = _cubic(t)
-            s.set({"rack_y": y, "rack_vy": v})
+            s.set({"column_angle": y, "column_rate": v})
             if derivatives:
                 s.fmu.setRealInputDerivatives([vr_v, vr_v], [1, 2], [a, j])
             s.fmu.doStep(t, h)
-        return np.array(s.get(OUT[1:]))
+        return np.array(s.get(OUT))
     finally:
         s.close()
 
@@ -245,27 +298,30 @@ def test_declares_can_interpolate_inputs(fmu):
     assert fmpy.read_model_description(str(fmu)).coSimulation.canInterpolateInputs is True
 
 
-def test_input_derivatives_integrate_cubic_rack_exactly(fmu):
-    """A rack moving as a cubic, with its acceleration and jerk passed as
-    the first and second derivatives of rack_vy: the FMU's state after 40 ms
-    equals an independent tight-tolerance ODE solution (scipy's DOP853 on
-    the state space with the same cubic), at 1 ms and at 0.25 ms steps --
-    exact for this input, so independent of the step -- while the tangent
-    line (no derivatives) is visibly off."""
+def test_input_derivatives_integrate_cubic_column_exactly(fmu):
+    """A column moving as a cubic, with its acceleration and jerk passed as
+    the first and second derivatives of column_rate: the FMU's outputs
+    after 40 ms equal an independent tight-tolerance ODE solution (scipy's
+    DOP853 on the upper column with the same cubic), at 1 ms and at 0.25 ms
+    steps -- exact for this input, so independent of the step; the
+    torques too, read before any new input (the step-end column angle is
+    the cubic's) -- while the tangent line (no derivatives) is visibly
+    off."""
     from scipy.integrate import solve_ivp
 
     T = 0.04
-    ss = state_space(_params(VARIANT))
+    ss = upper_state_space(_params(VARIANT))
 
     def rhs(t, x):
         y, v, _, _ = _cubic(t)
         return ss.A @ x + ss.B @ np.array([y, v])
 
-    sol = solve_ivp(rhs, (0.0, T), np.zeros(4), method="DOP853", rtol=1e-12, atol=1e-16)
+    sol = solve_ivp(rhs, (0.0, T), np.zeros(2), method="DOP853", rtol=1e-12, atol=1e-16)
     x = sol.y[:, -1]
     y, v, _, _ = _cubic(T)
-    truth = (ss.C @ x + ss.D @ np.array([y, v]))[1:]    # state-only outputs
+    truth = ss.C @ x + ss.D @ np.array([y, v])
     scale = np.abs(truth)
+    assert scale.min() > 0
     for h in (1e-3, 2.5e-4):
         got = _run_cubic(fmu, h, T)
         # DOP853 at rtol 1e-12 and expm round-off: 1e-8 of each output is far
@@ -284,9 +340,9 @@ def test_input_derivatives_apply_to_one_step(fmu):
     for explicit_zero in (False, True):
         s = Session(fmu).init()
         try:
-            vr_v = s.vr["rack_vy"]
-            s.set({"rack_y": 1e-3, "rack_vy": 0.02})
-            s.fmu.setRealInputDerivatives([vr_v, vr_v], [1, 2], [5.0, 300.0])
+            vr_v = s.vr["column_rate"]
+            s.set({"column_angle": 0.1, "column_rate": 2.0})
+            s.fmu.setRealInputDerivatives([vr_v, vr_v], [1, 2], [500.0, 3e4])
             s.fmu.doStep(0.0, h)
             if explicit_zero:
                 s.fmu.setRealInputDerivatives([vr_v, vr_v], [1, 2], [0.0, 0.0])
@@ -298,7 +354,7 @@ def test_input_derivatives_apply_to_one_step(fmu):
     # and the first step did use them
     s = Session(fmu).init()
     try:
-        s.set({"rack_y": 1e-3, "rack_vy": 0.02})
+        s.set({"column_angle": 0.1, "column_rate": 2.0})
         s.fmu.doStep(0.0, h)
         s.fmu.doStep(h, h)
         assert s.get(OUT) != runs[0]
@@ -307,11 +363,11 @@ def test_input_derivatives_apply_to_one_step(fmu):
 
 
 def _one_step(fmu, before_step=None):
-    """Outputs after one 1 ms step from rack_y = 1 mm, rack_vy = 0.02 m/s;
-    ``before_step(session)`` runs after the inputs are set."""
+    """Outputs after one 1 ms step from column_angle = 0.1 rad, column_rate
+    = 2 rad/s; ``before_step(session)`` runs after the inputs are set."""
     s = Session(fmu).init()
     try:
-        s.set({"rack_y": 1e-3, "rack_vy": 0.02})
+        s.set({"column_angle": 0.1, "column_rate": 2.0})
         if before_step:
             before_step(s)
         s.fmu.doStep(0.0, 1e-3)
@@ -320,8 +376,8 @@ def _one_step(fmu, before_step=None):
         s.close()
 
 
-def _derivatives(s, a=5.0, j=300.0):
-    vr = s.vr["rack_vy"]
+def _derivatives(s, a=500.0, j=3e4):
+    vr = s.vr["column_rate"]
     s.fmu.setRealInputDerivatives([vr, vr], [1, 2], [a, j])
 
 
@@ -329,30 +385,31 @@ def test_input_derivative_of_order_zero_is_an_error_and_keeps_nothing(fmu):
     """Order 0 is fmi2Error and the whole call is refused: the valid order-1
     entry of the same call is not used by the next step either."""
     def bad(s):
-        vr = s.vr["rack_vy"]
+        vr = s.vr["column_rate"]
         with pytest.raises(FMICallException) as exc:
-            s.fmu.setRealInputDerivatives([vr, vr], [1, 0], [5.0, 1.0])
+            s.fmu.setRealInputDerivatives([vr, vr], [1, 0], [500.0, 1.0])
         assert exc.value.status == fmi2Error
 
     assert _one_step(fmu, bad) == _one_step(fmu)            # still usable, nothing kept
     assert _one_step(fmu, lambda s: s.fmu.setRealInputDerivatives(
-        [s.vr["rack_vy"]], [1], [5.0])) != _one_step(fmu)   # the entry alone acts
+        [s.vr["column_rate"]], [1], [500.0])) != _one_step(fmu)   # the entry alone acts
 
 
 def test_full_derivative_table_keeps_nothing_of_the_refused_call(fmu):
     """64 entries fit; a call that would need a 65th is refused whole: its
-    rack_vy derivative (the only entry the Steering reads) is not used."""
+    column_rate derivative (the only entry the Steering reads) is not
+    used."""
     def fill_then_overflow(s):
-        vy, y = s.vr["rack_vy"], s.vr["rack_y"]
+        vy, y = s.vr["column_rate"], s.vr["column_angle"]
         s.fmu.setRealInputDerivatives([y] * 63, list(range(1, 64)), [1.0] * 63)  # ignored
         with pytest.raises(FMICallException) as exc:
-            s.fmu.setRealInputDerivatives([vy, vy], [1, 2], [5.0, 300.0])
+            s.fmu.setRealInputDerivatives([vy, vy], [1, 2], [500.0, 3e4])
         assert exc.value.status == fmi2Error
 
     def fill_then_fit(s):
-        vy, y = s.vr["rack_vy"], s.vr["rack_y"]
+        vy, y = s.vr["column_rate"], s.vr["column_angle"]
         s.fmu.setRealInputDerivatives([y] * 63, list(range(1, 64)), [1.0] * 63)
-        s.fmu.setRealInputDerivatives([vy], [1], [5.0])       # the 64th fits and acts
+        s.fmu.setRealInputDerivatives([vy], [1], [500.0])       # the 64th fits and acts
 
     assert _one_step(fmu, fill_then_overflow) == _one_step(fmu)
     assert _one_step(fmu, fill_then_fit) != _one_step(fmu)
@@ -370,14 +427,14 @@ def test_reset_and_state_restore_forget_pending_derivatives(fmu):
         _derivatives(s)
         s.fmu.reset()
         s.init()
-        s.set({"rack_y": 1e-3, "rack_vy": 0.02})
+        s.set({"column_angle": 0.1, "column_rate": 2.0})
         s.fmu.doStep(0.0, 1e-3)
         assert s.get(OUT) == plain
     finally:
         s.close()
     s = Session(fmu).init()
     try:
-        s.set({"rack_y": 1e-3, "rack_vy": 0.02})
+        s.set({"column_angle": 0.1, "column_rate": 2.0})
         state = s.fmu.getFMUstate()
         _derivatives(s)
         s.fmu.setFMUstate(state)
@@ -392,8 +449,9 @@ def test_reset_and_state_restore_forget_pending_derivatives(fmu):
         s.close()
 
 
+
 def test_cubic_step_split_invariance():
-    """For a rack moving as a cubic, one step equals any split (the
+    """For a column moving as a cubic, one step equals any split (the
     polynomial re-expanded at the split point)."""
     h, h1 = 2e-3, 0.7e-3
     one = SteeringIntegrator(_params(VARIANT))
@@ -405,47 +463,69 @@ def test_cubic_step_split_invariance():
     np.testing.assert_allclose(split.x, one.x, rtol=1e-10, atol=1e-14 * np.abs(one.x).max())
 
 
+
 # ------------------------------------------------------------ (c) feedthrough
 def test_direct_feedthrough_without_step(fmu):
-    ky, kv = _rack_jacobian(_params())
-    s = Session(fmu).init()
+    """A set of column_angle moves the torques and the wheel acceleration at
+    once (closed form: -k_t theta_c, -(1 + G) k_t theta_c, k_t theta_c /
+    (J_sw + J_h) with the wheel at rest), the wheel's angle and rate do not;
+    column_rate has no direct effect at all."""
+    p = _params(VARIANT)
+    kt, a, jw = p.torsion_bar, 1.0 + p.eps_gain, p.wheel_inertia + p.hand_inertia
+    s = Session(fmu).init(VARIANT)
     try:
-        assert s.get(["F_rack"])[0] == 0.0
-        s.set({"rack_y": 1e-3})                                 # no doStep
-        assert s.get(["F_rack"])[0] == pytest.approx(ky * 1e-3, rel=1e-12)
-        s.set({"rack_vy": 0.02})
-        assert s.get(["F_rack"])[0] == pytest.approx(ky * 1e-3 + kv * 0.02, rel=1e-12)
-        # State-only outputs do not move on a set.
-        assert s.get(["steering_torque", "steering_wheel_angle"]) == [0.0, 0.0]
+        assert s.get(OUT) == [0.0] * 5
+        s.set({"column_angle": 0.01})                          # no doStep
+        tq, tc, ang, rate, acc = s.get(OUT)
+        # one product each: round-off only
+        assert tq == pytest.approx(-kt * 0.01, rel=1e-14)
+        assert tc == pytest.approx(-a * kt * 0.01, rel=1e-14)
+        assert acc == pytest.approx(kt * 0.01 / jw, rel=1e-14)
+        assert (ang, rate) == (0.0, 0.0)
+        s.set({"column_rate": 3.0})
+        assert s.get(OUT) == [tq, tc, ang, rate, acc]
         for k in range(20):
             s.fmu.doStep(k * 1e-3, 1e-3)
-        f0, tq0 = s.get(["F_rack", "steering_torque"])
-        s.set({"rack_y": 1e-3 + 5e-4, "rack_vy": 0.02 - 0.01})
-        f1, tq1 = s.get(["F_rack", "steering_torque"])
-        assert f1 - f0 == pytest.approx(ky * 5e-4 + kv * -0.01, rel=1e-9)
-        assert tq1 == tq0
+        s.set({"column_angle": 0.01, "column_rate": 3.0})  # the inputs as they were
+        tq0, tc0, ang0, rate0, _ = s.get(OUT)
+        s.set({"column_angle": 0.015})
+        tq1, tc1, ang1, rate1, _ = s.get(OUT)
+        assert tq1 - tq0 == pytest.approx(-kt * 0.005, rel=1e-9)
+        assert tc1 - tc0 == pytest.approx(-a * kt * 0.005, rel=1e-9)
+        assert (ang1, rate1) == (ang0, rate0)
     finally:
         s.close()
 
 
-def test_exact_integration_static_in_one_step(fmu):
-    """Rack held at -1 mm, one 60 s step (exact integration, no stability
-    limit): hands-off, the wheel ends at the pinion angle, torque and rack
-    force vanish.  Rack behind the axle: rack to the right = steer left
-    (positive steering-wheel angle)."""
-    s = Session(fmu).init()
+@pytest.mark.parametrize("params", [None, VARIANT], ids=["hands-off", "hands-on-eps"])
+def test_exact_integration_static_in_one_step(fmu, params):
+    """Column held at 0.1 rad, one 60 s step (exact integration, no
+    stability limit; the slowest decay, c/(2 J) = 0.5 1/s, leaves e^-30):
+    closed-form statics theta_sw = k_t theta_c / (k_t + k_h), torque
+    k_t (theta_sw - theta_c) = -k_h theta_sw, column torque (1 + G) times
+    it.  Hands-off the wheel ends at the column angle with no torque."""
+    p = _params(params)
+    kt, kh, a = p.torsion_bar, p.hand_stiffness, 1.0 + p.eps_gain
+    th_c = 0.1
+    s = Session(fmu).init(params)
     try:
-        s.set({"rack_y": -1e-3, "rack_vy": 0.0})
+        s.set({"column_angle": th_c, "column_rate": 0.0})
         s.fmu.doStep(0.0, 60.0)
-        F, tq, ang, rate, acc = s.get(OUT)
-        c, k_i = s.get(["steering.c_factor_m_per_rev", "steering.intermediate_shaft_Nm_per_rad"])
-        theta_p = 2 * math.pi * 1e-3 / c
-        f_scale = k_i * theta_p / 1e-3 * theta_p    # k_i g^2 |y|: rack force if locked
-        assert ang == pytest.approx(theta_p, rel=1e-9) and ang > 0
-        assert abs(tq) < 1e-9 and abs(F) < 1e-10 * f_scale
-        assert abs(rate) < 1e-9 and abs(acc) < 1e-6
+        tq, tc, ang, rate, acc = s.get(OUT)
     finally:
         s.close()
+    th_w = kt * th_c / (kt + kh)
+    t_ref = kt * th_c                                  # torque if the wheel were held
+    # e^-30 of the initial deflection plus expm round-off
+    assert ang == pytest.approx(th_w, rel=1e-9)
+    assert abs(tq - kt * (th_w - th_c)) < 1e-9 * t_ref
+    assert abs(tq + kh * th_w) < 1e-9 * t_ref
+    assert abs(tc - a * kt * (th_w - th_c)) < 1e-9 * a * t_ref
+    assert abs(rate) < 1e-9 and abs(acc) < 1e-6
+    if kh == 0.0:
+        assert ang == pytest.approx(th_c, rel=1e-9) and abs(tq) < 1e-9 * t_ref
+    else:
+        assert tq < -0.1 * t_ref                       # the hands hold the wheel back
 
 
 # ------------------------------------------------------------ (d) state
@@ -453,7 +533,7 @@ def _drive(s, k0, n, h=1e-3):
     out = []
     for k in range(k0, k0 + n):
         t = k * h
-        s.set({"rack_y": 1e-4 * math.sin(70 * t), "rack_vy": 7e-3 * math.cos(70 * t)})
+        s.set({"column_angle": 0.01 * math.sin(70 * t), "column_rate": 0.7 * math.cos(70 * t)})
         out.append(s.get(OUT))
         s.fmu.doStep(t, h)
     return np.array(out)
@@ -495,7 +575,7 @@ def test_two_instances_run_independently(fmu):
         ra, rb = [], []
         for k in range(50):            # interleaved, different inputs and parameters
             ra.append(_drive(a, k, 1)[0])
-            b.set({"rack_y": -3e-4, "rack_vy": 0.0})
+            b.set({"column_angle": -0.03, "column_rate": 0.0})
             rb.append(b.get(OUT))
             b.fmu.doStep(k * 1e-3, 1e-3)
         assert np.array_equal(np.array(ra), ref)
@@ -510,15 +590,16 @@ def test_nan_input_raises_and_logs(fmu):
     s = Session(fmu).init()
     try:
         with pytest.raises(FMICallException):
-            s.set({"rack_y": float("nan")})
-        assert any("rack_y" in m and "nan" in m and "allowed" in m for m in s.messages), \
+            s.set({"column_angle": float("nan")})
+        assert any("column_angle" in m and "nan" in m and "allowed" in m for m in s.messages), \
             s.messages
     finally:
         s.close()
 
 
-@pytest.mark.parametrize("name,value", [("steering.column_inertia_kgm2", 0.0),
+@pytest.mark.parametrize("name,value", [("steering.wheel_inertia_kgm2", 0.0),
                                         ("steering.wheel_inertia_kgm2", -0.01),
+                                        ("steering.torsion_bar_Nm_per_rad", 0.0),
                                         ("steering.torsion_bar_Nm_per_rad", -5.0)])
 def test_non_physical_parameter_raises_and_logs(fmu, name, value):
     s = Session(fmu)
@@ -534,7 +615,7 @@ def test_non_physical_parameter_raises_and_logs(fmu, name, value):
     # The process lives on and the FMU still works.
     ok = Session(fmu).init()
     try:
-        ok.set({"rack_y": 1e-3})
+        ok.set({"column_angle": 0.1})
         ok.fmu.doStep(0.0, 1e-3)
         assert all(math.isfinite(x) for x in ok.get(OUT))
     finally:
@@ -547,7 +628,7 @@ def test_bad_input_status_is_fmi2error(fmu):
     s = Session(fmu).init()
     try:
         with pytest.raises(FMICallException) as exc:
-            s.set({"rack_y": float("nan")})
+            s.set({"column_angle": float("nan")})
         assert exc.value.status == fmi2Error
     finally:
         s.close()
@@ -564,7 +645,8 @@ sys.path.insert(0, {str(Path(__file__).resolve().parent)!r})
 from fmpy.fmi1 import FMICallException
 from fmu_helpers import Session
 s = Session({str(fmu)!r}).init()
-for bad in ({{"rack_y": float("nan")}}, {{"rack_vy": float("inf")}}, {{"rack_y": float("nan")}}):
+for bad in ({{"column_angle": float("nan")}}, {{"column_rate": float("inf")}},
+            {{"column_angle": float("nan")}}):
     try:
         s.set(bad)
     except FMICallException:
@@ -573,9 +655,9 @@ try:
     s.fmu.doStep(0.0, -1.0)
 except FMICallException:
     pass
-s.set({{"rack_y": 1e-3}})
+s.set({{"column_angle": 0.1}})
 s.fmu.doStep(0.0, 1e-3)
-assert all(math.isfinite(x) for x in s.get(["F_rack", "steering_torque"]))
+assert all(math.isfinite(x) for x in s.get(["column_torque", "steering_torque"]))
 s.close()
 t = Session({str(fmu)!r}).init()
 t.fmu.doStep(0.0, 1e-3)
@@ -588,45 +670,61 @@ print("survived")
 
 # ------------------------------------------------------------ (g) physics
 def test_physics_static_hands_off():
-    """Rack held: the wheel ends at the pinion angle, torsion-bar torque and
-    rack force are zero (hands-off: nothing holds the wheel)."""
-    p = SteeringParameters()
-    m = SteeringIntegrator(p)
-    y0 = 2e-3
+    """Column held: the wheel ends at the column angle, the torsion-bar and
+    column torques are zero (hands-off: nothing holds the wheel)."""
+    m = SteeringIntegrator(SteeringParameters())
+    y0 = 0.2
     for _ in range(3):
         m.advance(y0, 0.0, 20.0)
-    F, tq, ang, rate, acc = m.outputs(y0, 0.0)
-    theta_p = gear_ratio(p) * y0
-    assert theta_p == pytest.approx(-2 * math.pi * y0 / p.c_factor)   # rack behind the axle
-    assert ang == pytest.approx(theta_p, rel=1e-10)
-    f_scale = p.intermediate_shaft * gear_ratio(p) ** 2 * y0     # rack force if locked
-    assert abs(tq) < 1e-10 * p.torsion_bar * abs(theta_p)
-    assert abs(F) < 1e-10 * f_scale and abs(rate) < 1e-12
+    tq, tc, ang, rate, acc = m.outputs(y0, 0.0)
+    # e^-30 of the start deflection: below 1e-10 relative
+    assert ang == pytest.approx(y0, rel=1e-10)
+    assert abs(tq) < 1e-10 * 100.0 * y0 and abs(tc) < 1e-10 * 100.0 * y0
+    assert abs(rate) < 1e-12
 
 
 def test_physics_static_hands_on_with_eps():
-    """Hands on (k_h) and EPS gain G, rack held: closed-form statics.  The
-    driver's torque T_t = -k_h theta_sw holds the wheel, and the rack force
-    is g (1 + G) T_t: the assist multiplies the driver's effort."""
+    """Hands on (k_h) and EPS gain G, column held: theta_sw = k_t theta_c /
+    (k_t + k_h); the driver's torque T_t = -k_h theta_sw holds the wheel
+    and the column gets (1 + G) T_t: the assist multiplies the driver's
+    effort."""
+    p = SteeringParameters(eps_gain=1.5, hand_stiffness=30.0, hand_damping=0.2)
+    kt, kh, th_c = p.torsion_bar, 30.0, 0.1
+    th_w = kt * th_c / (kt + kh)
+    m = SteeringIntegrator(p)
+    m.advance(th_c, 0.0, 100.0)
+    tq, tc, ang, _, _ = m.outputs(th_c, 0.0)
+    assert ang == pytest.approx(th_w, rel=1e-9)
+    assert tq == pytest.approx(kt * (th_w - th_c), rel=1e-9)
+    assert tq == pytest.approx(-kh * th_w, rel=1e-9)
+    assert tc == pytest.approx(2.5 * tq, rel=1e-9)
+
+
+def test_whole_column_static_hands_on_with_eps():
+    """The whole-column reference (rack-driven), rack held: its DC gain
+    equals the closed-form 2x2 statics; the rack force is g (1 + G) T_t."""
     p = SteeringParameters(eps_gain=1.5, hand_stiffness=30.0, hand_damping=0.2)
     g, a, kt, ki, kh = gear_ratio(p), 2.5, p.torsion_bar, p.intermediate_shaft, 30.0
     y0 = 1e-3
     # k_i (g y - th_c) + a k_t (th_w - th_c) = 0;  k_t (th_w - th_c) + k_h th_w = 0
     K = np.array([[ki + a * kt, -a * kt], [-kt, kt + kh]])
     th_c, th_w = np.linalg.solve(K, [ki * g * y0, 0.0])
-    m = SteeringIntegrator(p)
-    m.advance(y0, 0.0, 100.0)
-    F, tq, ang, _, _ = m.outputs(y0, 0.0)
+    ss = state_space(p)
+    u = np.array([y0, 0.0])
+    F, tq, ang, rate, _ = ss.D @ u - ss.C @ np.linalg.solve(ss.A, ss.B @ u)
+    # two small well-conditioned solves: 1e-9 is round-off
     assert ang == pytest.approx(th_w, rel=1e-9)
     assert tq == pytest.approx(kt * (th_w - th_c), rel=1e-9)
     assert tq == pytest.approx(-kh * th_w, rel=1e-9)
     assert F == pytest.approx(g * a * tq, rel=1e-9)
+    assert rate == 0.0 or abs(rate) < 1e-15
 
 
 @pytest.mark.parametrize("params", [{}, {"eps_gain": 3.0, "hand_stiffness": 10.0,
                                          "hand_damping": 0.3, "hand_inertia": 0.01,
                                          "rack_behind_axle": False}])
 def test_state_space_matches_closed_form_frf(params):
+    """The whole column (the reference) vs its closed-form 2-DOF FRF."""
     p = SteeringParameters(**params)
     ss = state_space(p)
     f = np.array([0.5, 3.0, 8.6, 20.0, 60.0, 104.0, 300.0])
@@ -642,19 +740,46 @@ def test_state_space_matches_closed_form_frf(params):
     assert np.linalg.eigvals(ss.A).real.max() < 0
 
 
+@pytest.mark.parametrize("params", [{}, {"eps_gain": 3.0, "hand_stiffness": 10.0,
+                                         "hand_damping": 0.3, "hand_inertia": 0.01,
+                                         "wheel_damping": 0.2}])
+def test_upper_state_space_matches_closed_form_frf(params):
+    """The upper column vs the closed-form 1-DOF response (a 2x2 solve
+    against a ratio of polynomials: 1e-10 relative is round-off, also at
+    the 7 Hz wheel resonance)."""
+    p = SteeringParameters(**params)
+    ss = upper_state_space(p)
+    assert ss.outputs == tuple(OUT) and ss.inputs == ("column_angle", "column_rate")
+    f = np.array([0.5, 3.0, 7.1, 8.6, 20.0, 60.0, 300.0])
+    H = _closed_form(p, f)
+    for i, name in enumerate(ss.outputs):
+        for fk, hk in zip(f, H[name]):
+            s = 2j * math.pi * fk
+            u = np.array([1.0, s])                  # column_rate = s column_angle
+            x = np.linalg.solve(s * np.eye(2) - ss.A, ss.B @ u)
+            assert ss.C[i] @ x + ss.D[i] @ u == pytest.approx(hk, rel=1e-10), (name, fk)
+    assert np.linalg.eigvals(ss.A).real.max() < 0
+
+
 def test_state_space_feedthrough_structure():
+    """Whole column: only F_rack sees the rack directly.  Upper column: the
+    nonzeros of D are exactly FEEDTHROUGH_STRUCTURE (the column angle
+    through the torsion bar; the rate never), which the FMU declares."""
     ss = state_space()
     assert ss.inputs == ("rack_y", "rack_vy")
     assert np.array_equal(ss.D[1:] != 0, np.zeros((4, 2), bool))
     assert np.all(ss.D[0] != 0)
+    up = upper_state_space(SteeringParameters(eps_gain=1.0, hand_stiffness=5.0))
+    for i, name in enumerate(up.outputs):
+        assert [up.inputs[j] for j in np.flatnonzero(up.D[i])] == FEEDTHROUGH_STRUCTURE[name]
     inst = Steering(instance_name="t")
     inst._do_setup({n: inst.values[n] for n in inst.parameters})
-    assert inst.output_dependencies()["F_rack"] == ["rack_y", "rack_vy"]
+    assert inst.output_dependencies() == FEEDTHROUGH_STRUCTURE
 
 
 def test_exact_foh_step_split_invariance():
-    """For a rack moving linearly, one step of h equals any split."""
-    y0, v0, h = 1e-3, 0.05, 2e-3
+    """For a column moving linearly, one step of h equals any split."""
+    y0, v0, h = 0.1, 5.0, 2e-3
     one = SteeringIntegrator()
     one.advance(y0, v0, h)
     split = SteeringIntegrator()
@@ -678,19 +803,30 @@ def test_physics_rejects_non_physical_parameters(bad):
         SteeringParameters(**bad)
 
 
+
+
 # ------------------------------------------------------------ packaging, data
 def test_defaults_equal_shipped_vehicle_file():
+    """The Steering's parameters start at the data set's [steering] values
+    with its ranges, and equal the physics' defaults; the [steering] keys
+    are split without overlap between this FMU (upper column) and the
+    Suspension (the gear below the torsion bar)."""
+    from fmus.suspension.fmu import GEAR_FIELDS
     from fmus.suspension.vehicle import SCHEMA, default_vehicle, get
     veh = default_vehicle()
     table = {v.name: v for v in VARIABLES}
-    for key, f in SCHEMA.items():
-        if key.startswith("steering."):
-            v = table[key]
-            assert v.start == get(veh, key), key
-            assert (v.min, v.max, v.exclusive_min) == (f.lo, f.hi, f.positive), key
-    hp = veh["hardpoints"]
-    assert table["steering.rack_behind_axle"].start == (hp["tie_rod_outer_m"][0]
-                                                        < hp["wheel_centre_m"][0])
+    keys = {k for k in SCHEMA if k.startswith("steering.")}
+    assert keys <= set(PARAMETER_FIELDS) | set(GEAR_FIELDS)
+    assert not set(PARAMETER_FIELDS) & set(GEAR_FIELDS)
+    for key in keys & set(PARAMETER_FIELDS):
+        f = SCHEMA[key]
+        v = table[key]
+        assert v.start == get(veh, key), key
+        assert (v.min, v.max, v.exclusive_min) == (f.lo, f.hi, f.positive), key
+    defaults = SteeringParameters()
+    for name, field in PARAMETER_FIELDS.items():
+        assert table[name].start == getattr(defaults, field), name
+    assert "steering.rack_behind_axle" not in table
 
 
 def test_shipped_code_is_self_contained():
