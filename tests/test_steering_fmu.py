@@ -147,7 +147,8 @@ def test_sine_response_matches_analytic_frf(fmu, label, params, f_hz):
     bound is scaled by |H_w| / |H_w - 1|.  x1.2 for the input error's
     sampling-band content (near 1/h = 10 kHz, attenuated by the wheel's
     roll-off).  It bounds the complex relative error, hence both the
-    amplitude ratio and the phase [rad]."""
+    amplitude ratio and the phase [rad].  Measured: 0.28 to 0.56 of the
+    bound."""
     h, T, Y = 1e-4, 0.5, 1e-3
     p = _params(params)
     t, rows = _run_sine(fmu, f_hz, h, T, Y, params)
