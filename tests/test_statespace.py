@@ -112,3 +112,24 @@ def test_mirror_symmetric_response(standing):
         a = yL[names.index(f"{q}_left")]
         b = yR[names.index(f"{q}_right")]
         assert a == pytest.approx(sign * b, rel=1e-9, abs=1e-15)
+
+
+def test_rack_equilibrium_through_the_steering_gear():
+    """With the steering gear on the rack (the Suspension FMU's model) and a
+    torque held on the lower column: the gear's rack force F_rack (an
+    output of the coupled states, no longer an input) balances the tie-rod
+    tensions along y, F_rack + T_L u_L,y + T_R u_R,y = 0, and equals g T
+    (the column at rest carries the torque to the pinion)."""
+    from fmus.suspension.steering_gear import GearParameters, gear_ratio, with_steering_gear
+
+    sus = build_suspension(condition="standing")
+    ss = with_steering_gear(state_space_matrices(sus), GearParameters())
+    u = np.zeros(len(ss.inputs))
+    u[ss.inputs.index("column_torque")] = 0.5
+    y = dict(zip(ss.outputs, _dc_gain(ss, u)))
+    uy = [sus.sides[s].tie_rod_axis[1] for s in ("left", "right")]
+    f = y["F_rack"]
+    # |g T| = 57 N here; round-off of the coupled solve (condition ~4e7) and
+    # of the balance: 1e-6 N, as in the balance above.
+    assert f == pytest.approx(gear_ratio(GearParameters()) * 0.5, rel=1e-9)
+    assert abs(f + y["tie_rod_force_left"] * uy[0] + y["tie_rod_force_right"] * uy[1]) < 1e-6
