@@ -71,25 +71,41 @@ def test_monolithic_has_same_columns(short_runs):
     assert abs(ta - tb) / tb < 0.05
 
 
+def _torque_error(run_dir, mono_dir):
+    """Relative RMS error of the steering-torque time series of a run against
+    the monolithic run on the same grid."""
+    def column(d):
+        rows = list(csv.reader(open(d / "results.csv")))
+        i = rows[0].index("steering.steering_torque")
+        return [float(r[i]) for r in rows[1:]]
+    a, b = column(run_dir), column(mono_dir)
+    assert len(a) == len(b)
+    num = sum((x - y) ** 2 for x, y in zip(a, b))
+    return (num / sum(y * y for y in b)) ** 0.5
+
+
 def test_no_input_derivatives_flag(short_runs, fmu_dir, cli_env, tmp_path):
-    """--no-input-derivatives holds the Steering's inputs instead: the summary
-    says which FMUs got derivatives, and the held run is measurably further
-    from the monolithic one in its steering-torque RMS (tangent-line rack),
-    within the few percent of a 0.5 s run."""
-    _, p, q = short_runs
+    """--no-input-derivatives holds the Steering's column inputs instead: the
+    summary says which FMUs got derivatives, and both runs stay close to the
+    monolithic one, the interpolated one slightly closer."""
+    out, p, q = short_runs
     held = shimmy(cli_env, "--fmu-dir", str(fmu_dir), "--stop-time", "0.5", "--json",
                   "--no-plots", "--no-input-derivatives", "--out", str(tmp_path))
     assert held.returncode == 0, held.stderr
     s, sh = json.loads(p.stdout), json.loads(held.stdout)
     assert s["input_derivatives"] == {"steering": 2}
     assert sh["input_derivatives"] == {}
-    assert "steering.rack_vy" in sh["evaluation_point"]
-    assert "steering.rack_vy" not in s["evaluation_point"]
-    tm = json.loads(q.stdout)["metrics"]["steering_torque_rms_Nm"]
-    ta = s["metrics"]["steering_torque_rms_Nm"]
-    tb = sh["metrics"]["steering_torque_rms_Nm"]
-    assert abs(tb - tm) / tm < 0.05
-    assert abs(ta - tm) < abs(tb - tm)  # the held run is the one further off
+    assert "steering.column_rate" in sh["evaluation_point"]
+    assert "steering.column_rate" not in s["evaluation_point"]
+    ea = _torque_error(out / "cosim", out / "mono")
+    eb = _torque_error(tmp_path, out / "mono")
+    # Measured 0.201 % (cubic column) and 0.209 % (held) over these 0.5 s,
+    # the start transient included (0.072 % / 0.0895 % over 10 s in the
+    # README's accuracy table); 0.5 % leaves room for platform round-off
+    # while failing on any coupling error, which shows up at whole percents.
+    assert ea < 5e-3 and eb < 5e-3, (ea, eb)
+    # Deterministic runs: the cubic column motion is the closer one.
+    assert ea < eb, (ea, eb)
 
 
 def test_human_summary(fmu_dir, cli_env, tmp_path):

@@ -38,7 +38,8 @@ def vehicle():
 def system(fmus, vehicle):
     """The shipped system at 72 km/h with one value of each parameter type."""
     case = case_parameters(speed_kmh=72.0, road_class="C", unbalance_g=25.0, seed=7)
-    case["steering"]["steering.rack_behind_axle"] = True  # Boolean
+    # Boolean (not the default, which the system would not bind)
+    case["suspension"]["steering.rack_behind_axle"] = False
     return shimmy_system(fmus, vehicle, case, Experiment(0.0, 2.0, 5e-4))
 
 
@@ -70,7 +71,7 @@ def test_ssd_round_trip_is_equal(system, tmp_path):
     assert _types(back) == _types(system)
     t = _types(back)
     assert t[("road", "seed")] is int and t[("road", "road_class")] is str
-    assert t[("road", "speed")] is float and t[("steering", "steering.rack_behind_axle")] is bool
+    assert t[("road", "speed")] is float and t[("suspension", "steering.rack_behind_axle")] is bool
     assert back.experiment == Experiment(0.0, 2.0, 5e-4)
     # FMU sources are written relative to the .ssd's folder
     root = ET.parse(path).getroot()
@@ -142,11 +143,11 @@ def test_unknown_variable(system):
 
 def test_causality_mismatch(system):
     system.connections.append(Connection("suspension", "x_left", "tire_left", "Fx"))
-    system.component("steering").parameters["F_rack"] = 1.0  # an output
+    system.component("steering").parameters["column_torque"] = 1.0  # an output
     p = validate_system(system)
     _only(p, "suspension.x_left -> tire_left.Fx", "causality mismatch",
           "end tire_left.Fx is 'output'")
-    _only(p, "parameter binding steering.F_rack", "causality mismatch")
+    _only(p, "parameter binding steering.column_torque", "causality mismatch")
     assert len(p) == 2, p
 
 
@@ -208,8 +209,8 @@ def test_missing_fmu(system, tmp_path):
     p = validate_system(system)
     # reported once, not once per connection or binding of the component
     assert p == [f"component 'steering': FMU not found: {tmp_path / 'gone' / 'Steering.fmu'}"]
-    system.connections.append(Connection("wheel", "x", "steering", "rack_y"))
-    _only(validate_system(system), "connection wheel.x -> steering.rack_y",
+    system.connections.append(Connection("wheel", "x", "steering", "column_angle"))
+    _only(validate_system(system), "connection wheel.x -> steering.column_angle",
           "unknown element 'wheel'")
     with pytest.raises(SspError, match="steering.*FMU not found"):
         write_ssp(system, tmp_path / "x.ssp")
@@ -218,17 +219,18 @@ def test_missing_fmu(system, tmp_path):
 def test_declared_connectors_are_checked(system, tmp_path):
     path = write_ssd(system, tmp_path / "x.ssd")
     text = path.read_text()
-    # steering.rack_y declared as an Integer output; tire_left.F_unb_z undeclared
-    text = text.replace('<ssd:Connector name="rack_y" kind="input">\n            <ssc:Real />',
-                        '<ssd:Connector name="rack_y" kind="output">\n            <ssc:Integer />')
+    # steering.column_angle declared as an Integer output; tire_left.F_unb_z undeclared
+    text = text.replace(
+        '<ssd:Connector name="column_angle" kind="input">\n            <ssc:Real />',
+        '<ssd:Connector name="column_angle" kind="output">\n            <ssc:Integer />')
     assert "ssc:Integer" in text
     path.write_text(text)
     doc = read_document(path)
     doc.system.connections.append(Connection("tire_left", "F_unb_z", "tire_right", "Fx_ext"))
     doc.connectors.pop(("tire_left", "F_unb_z"))
     p = validate_system(doc.system, doc.connectors, doc.binding_types)
-    _only(p, "connector steering.rack_y", "causality mismatch", "'output'")
-    _only(p, "connector steering.rack_y", "type mismatch", "declared Integer")
+    _only(p, "connector steering.column_angle", "causality mismatch", "'output'")
+    _only(p, "connector steering.column_angle", "type mismatch", "declared Integer")
     _only(p, "tire_left.F_unb_z -> tire_right.Fx_ext", "tire_left.F_unb_z is not declared")
     assert len(p) == 3, p
 
@@ -282,7 +284,8 @@ def test_libcosim_runs_exported_ssp(exported):
     assert obs.last_string_values(road, [vr["road_class"]]) == [b"C"]
     tire = ex.slave_index_from_instance_name("tire_left")
     tvr = {v.name.decode(): v.reference for v in ex.slave_variables(tire)}
-    assert obs.last_real_values(tire, [tvr["unbalance_mass"]]) == [pytest.approx(25.0)]
+    assert obs.last_real_values(tire, [tvr["unbalance_mass_left"]]) == [pytest.approx(25.0)]
+    assert obs.last_integer_values(tire, [tvr["side"]]) == [1]
     steer = ex.slave_index_from_instance_name("steering")
     svr = {v.name.decode(): v.reference for v in ex.slave_variables(steer)}
     torque, = obs.last_real_values(steer, [svr["steering_torque"]])
@@ -361,5 +364,5 @@ def test_cli_validate_against_vehicle(exported, tmp_path):
     r = _shimmy("validate", exported, "--vehicle", car, cache=tmp_path / "c")
     assert r.returncode == 1, r.stdout + r.stderr
     assert r.stdout.splitlines()[0] == (
-        f"parameter binding steering.steering.rack_damping_Ns_per_m: bound to {shipped}, the "
+        f"parameter binding suspension.steering.rack_damping_Ns_per_m: bound to {shipped}, the "
         f"vehicle data set {car} says 6000.0")

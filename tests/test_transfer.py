@@ -36,7 +36,7 @@ def paths():
 # --------------------------------------------------------------- H1 estimate
 SIM_OUTPUTS = ["steering.steering_torque", "suspension.x_left",
                "suspension.lower_arm_yaw_left", "suspension.tie_rod_force_left",
-               "steering.F_rack"]
+               "suspension.F_rack"]
 
 
 @pytest.mark.parametrize("inp", ["left", "anti_phase"])
@@ -193,7 +193,7 @@ def test_dc_gain_equals_static_solve(paths):
             assert abs(h - y[i]) <= 1e-9 * scale, (inp, out, h, y[i])
         H = res["H"][inp]
         assert abs(H["steering.steering_torque"][0]) < 1e-12
-        assert abs(H["steering.F_rack"][0]) < 1e-9
+        assert abs(H["suspension.F_rack"][0]) < 1e-9
         assert abs(H["rack.tie_rod_force_left"][0] + H["rack.tie_rod_force_right"][0]) < 1e-9
     # A forward force moves the knuckle forward and swings the arm forward.
     assert res["H"]["left"]["suspension.x_left"][0].real > 0
