@@ -55,10 +55,8 @@ integrates its inputs held constant over the step (zero-order hold, like the
 Suspension and the Tire) is second-order accurate when the held value is the
 mid-step value.  An FMU that integrates an input otherwise says so in its
 modelDescription (a ``shimmy-cosim`` tool annotation ``HeldInput`` on the
-variable, :func:`held_input_points`): without input derivatives (below) the shipped Steering FMU
-integrates its rack input as a first-order hold ``rack_y + rack_vy tau``
-from the step start, so it asks ``theta = 0`` for ``rack_y`` and 0.5 for
-``rack_vy``; the Suspension asks 0 for ``F_rack`` and its rates.
+variable, :func:`held_input_points`); its ``theta`` is used for that
+variable.
 
 Input derivatives
 -----------------
@@ -68,60 +66,14 @@ its inputs at the step start, ``theta = 0``, and, with ``linear`` or
 same polynomial at the step start through ``fmi2SetRealInputDerivatives``
 (FMI 2.0, section 4.2.1): the FMU then follows the polynomial itself
 instead of a held value.  In Gauss-Seidel the polynomial interpolates the
-source's samples up to ``t_n + h``.  The Steering integrates the rack
-motion whose velocity is the quadratic through the Suspension's last three
-``rack_vy`` samples exactly; this is what brings the steering torque within
-1 % at 1 ms: the lightly damped steer mode amplifies the error of a tangent
-line in the closed loop (1.15 % with held inputs, 0.14 % with derivatives).
-``input_derivatives=False`` turns this off (for comparison).  The
-derivatives are sent before every ``doStep`` (our FMUs forget them when the
-step ends).  libcosim sends none: its Steering follows the tangent line.
+source's samples up to ``t_n + h``.  ``input_derivatives=False`` turns this
+off (the FMU then gets held values at its evaluation points, as from a
+master that sends no derivatives, e.g. libcosim).  The derivatives are sent
+before every ``doStep`` (an FMU may forget them when the step ends).
 
-The measured table of the shimmy system (constant 120 km/h, ISO D, 40 g, 10 s,
-relative RMS error of ``steering.steering_torque`` / ``suspension.x_left``
-against :func:`orchestrator.monolithic.simulate` on the same grid;
-``benchmarks/accuracy_table.py``) follows.
-
-Measured accuracy (``benchmarks/accuracy_table.py``; shipped system,
-constant 120 km/h, ISO 8608 D, 40 g unbalance, seed 1, 10 s; relative RMS
-error against the monolithic LTI reference on the same grid, torque /
-x_left; "unstable": the run diverges)::
-
-    scheme                   2 ms              1 ms              0.5 ms              0.25 ms             order
-    jacobi none              35.2 % / 13.3 %   12.3 % / 5.52 %   6.00 % / 2.56 %     2.94 % / 1.24 %     1.18
-    jacobi linear            32.1 % / 6.13 %   4.46 % / 2.16 %   1.84 % / 0.961 %    1.07 % / 0.471 %    1.60
-    jacobi quadratic         33.4 % / 5.61 %   4.73 % / 2.10 %   1.80 % / 0.957 %    1.06 % / 0.472 %    1.63
-    gauss-seidel none        16.3 % / 2.91 %   5.97 % / 1.38 %   2.47 % / 0.672 %    1.12 % / 0.333 %    1.29
-    gauss-seidel linear      0.768 % / 0.516 % 0.192 % / 0.129 % 0.0498 % / 0.0323 % 0.0128 % / 0.0081 % 1.97
-    gauss-seidel quadratic   0.509 % / 0.142 % 0.136 % / 0.026 % 0.0378 % / 0.0060 % 0.0101 % / 0.0015 % 1.88
-
-(with the Suspension's rack coupling and the Steering's input derivatives;
-with held Steering inputs, ``input_derivatives=False``, the default gives
-1.15 % at 1 ms, linear 1.28 %; before the rack coupling 1.80 % / 0.076 %
-and divergence at 2 ms.  "none" sends no derivatives, so its row is the
-same either way.)
-
-Largest stable step (2 s runs, candidates 0.25-5 ms): 2 ms for every
-scheme (Gauss-Seidel: 1 ms before the rack coupling; Jacobi: 0.25 ms and
-divergent over 10 s before the column force).  What limits the step is the
-intermediate shaft (2000 N m/rad, i.e. 3.2e7 N/m at the rack): it couples
-the Suspension's rack to the Steering's pinion across the FMU boundary, a
-stiff direct-feedthrough loop.  The Suspension integrates the shaft within
-the step from the Steering's rack-force Jacobian, the column's part of the
-rack force (``F_rack_column``, a state-only output) and the held-rack
-rates, the Jacobian acting on its own rack motion: so also Jacobi, which
-delivers the Steering's outputs a step late, stays stable (with the
-Steering's ``F_rack``, evaluated at the previous step's rack position, it
-diverged).  Jacobi keeps the one-step delay of the other loops (tires):
-order 1.2-1.6.
-
-Evaluation point of every zero-order-hold input at once (Suspension and
-Tires; the Suspension's rack-coupling inputs kept at the step start, where
-its annotations ask for them; gauss-seidel linear, 1 ms, torque): 0 3.98 %,
-0.5 0.192 % (the default), 1 4.11 %.  Moving the rack-coupling inputs to
-the midpoint as well diverges.
-
-Default: ``gauss-seidel`` + ``quadratic`` (most accurate, stable up to 2 ms).
+The default is ``gauss-seidel`` + ``quadratic``; the measured accuracy of
+every scheme on the shipped system is the README's accuracy table
+(``benchmarks/accuracy_table.py``).
 
 Multirate: a component with ``step_ratio = r`` steps every ``r`` base steps
 with step ``r h``; others see its samples at its own communication points
@@ -135,7 +87,8 @@ step) into a preallocated array.  A recorded output with direct
 feedthrough is consistent with the inputs at the recording time
 (``consistent_outputs``, default): an FMU that was read before all its
 sources had stepped (Jacobi; in Gauss-Seidel the Suspension, whose tie-rod
-forces depend on the tire and rack forces that come later in the order)
+forces depend on the tire forces and the column torque that come later
+in the order)
 gets the newest samples as inputs at the recording point and is read again,
 in the order of the direct outputs' graph (within an algebraic loop only
 approximately: its members are read against each other's values as read),
@@ -143,11 +96,7 @@ and only where a recorded output needs it.  Record only: the dynamics are
 untouched for FMUs whose fmi2SetReal and fmi2GetReal have no side effects
 (ours; an FMU that iterates events or warm-starts a solver on a get may
 differ).  ``consistent_outputs=False`` records the values as read after
-doStep, as libcosim's observers do.  Measured (default scheme, 1 ms, 2 s):
-tie-rod force 0.28 % against the monolithic run instead of 5.1 % (Jacobi:
-7.1 % instead of 61 %), for two more FMI calls per refreshed FMU and
-recorded step (the default system: the Suspension only; about +20 % wall
-time on ``shimmy run``, which records the tie-rod forces).
+doStep, as libcosim's observers do.
 :meth:`Result.write` writes the CSV in the
 FMI cross-check form (first column ``"time"``, then ``"instance.variable"``)
 and ``summary.json``, both atomically (temporary file + ``os.replace``).
@@ -166,11 +115,11 @@ functions, without per-call array conversion); an input vector is a
 weighted sum of gathered history samples with precomputed weights (four
 numpy calls with ``out=``, weights recomputed only during the first steps
 or with multirate); nothing is allocated per step except the floats of
-``doStep``.  Measured costs (``benchmarks/run.py``): each FMI call into a
-pythonfmu FMU costs a few microseconds at the C++/Python boundary alone, and
-the shimmy system makes 17 per step (Gauss-Seidel: set, doStep, set again
-and get for each direct-feedthrough FMU), which bounds the real-time factor
-of any host driving these FMUs.
+``doStep``.  Each FMI call into a pythonfmu FMU has a fixed cost at the
+C/Python boundary, so the number of calls per step (Gauss-Seidel: set,
+doStep, set again and get for each direct-feedthrough FMU) bounds the
+real-time factor of any host driving these FMUs; ``benchmarks/run.py``
+measures it.
 """
 
 from __future__ import annotations
@@ -201,7 +150,7 @@ EXTRAPOLATIONS = ("none", "linear", "quadratic")
 _DEGREE = {"none": 0, "linear": 1, "quadratic": 2}
 
 #: The default scheme: the most accurate combination that stays stable
-#: (see the measured table in the module docstring).
+#: (the README's accuracy table).
 DEFAULT_ALGORITHM = "gauss-seidel"
 DEFAULT_EXTRAPOLATION = "quadratic"
 
@@ -211,16 +160,16 @@ DEFAULT_EVALUATION_POINT = 0.5
 # (ANNOTATION_TOOL, "shimmy-cosim"; fmus.framework.variables.Var.evaluation_point),
 # read by held_input_points():
 #
-#     <ScalarVariable name="F_rack" causality="input" ...>
+#     <ScalarVariable name="column_angle" causality="input" ...>
 #       <Real .../>
 #       <Annotations><Tool name="shimmy-cosim">
 #         <HeldInput evaluationPoint="0.0"/>
 #       </Tool></Annotations>
 #     </ScalarVariable>
 #
-# The shipped Steering asks 0 for rack_y and 0.5 for rack_vy (used only
-# without input derivatives), the Suspension 0 for F_rack and its rates (its
-# rack coupling extrapolates them from the step start).
+# The shipped Steering asks 0 for column_angle and 0.5 for column_rate (used
+# only without input derivatives): it integrates the column motion as
+# angle + rate * tau from the step start.
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _HIST = 3  # samples kept per output (quadratic extrapolation needs 3)
