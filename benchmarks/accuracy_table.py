@@ -9,7 +9,7 @@ Not a test (it takes several minutes): run it as
   (none, linear, quadratic) and step (2, 1, 0.5, 0.25 ms), the relative RMS
   error ``rms(cosim - mono) / rms(mono)`` over ``--stop-time`` (default
   10 s) of ``steering.steering_torque`` and ``suspension.x_left`` against
-  :func:`orchestrator.monolithic.simulate` on the same grid; unstable runs
+  :func:`orchestrator.analysis.monolithic.simulate` on the same grid; unstable runs
   are marked; the convergence order is the least-squares slope of
   ``log(error)`` against ``log(step)`` over the stable steps (torque);
 * largest stable step of each scheme: the longest step of
@@ -40,9 +40,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from orchestrator import monolithic  # noqa: E402
-from orchestrator.master import ALGORITHMS, EXTRAPOLATIONS, Master, atomic_write_text  # noqa: E402
-from orchestrator.system import Experiment, case_parameters, shimmy_system  # noqa: E402
+from orchestrator.analysis import monolithic  # noqa: E402
+from orchestrator.cosim.master import ALGORITHMS, EXTRAPOLATIONS, Master, atomic_write_text  # noqa: E402
+from orchestrator.cosim.system import Experiment  # noqa: E402
+from orchestrator.shimmy.system import case_parameters, shimmy_system  # noqa: E402
 
 OUTPUTS = ["steering.steering_torque", "suspension.x_left"]
 STEPS = [2e-3, 1e-3, 5e-4, 2.5e-4]
@@ -56,7 +57,7 @@ def fmu_paths(fmu_dir):
     if fmu_dir:
         return {m: Path(fmu_dir) / f"{m}.fmu" for m in ("Suspension", "Tire", "Road",
                                                         "Steering")}
-    from orchestrator.fmu_cache import ensure_fmus
+    from orchestrator.cosim.fmu_cache import ensure_fmus
     return ensure_fmus()
 
 

@@ -47,7 +47,7 @@ libcosim
     faster].  Per-step costs are also reported (FMU costs do not depend on
     the step: the discretizations are cached per step size).
 monolithic
-    ``orchestrator.monolithic.simulate`` of the same case, 10 s at 1 ms
+    ``orchestrator.analysis.monolithic.simulate`` of the same case, 10 s at 1 ms
     [>= 5000x real time].
 modal
     Suspension ``build_suspension`` + ``assemble`` + ``modal_analysis``
@@ -58,7 +58,7 @@ transfer
 taguchi
     The 27 runs of the Taguchi L27 study (``orchestrator.studies.
     taguchi_study.taguchi_run``, transfer response) through
-    ``orchestrator.distributed.run_tasks``: serial vs a 2-worker dask
+    ``orchestrator.cosim.distributed.run_tasks``: serial vs a 2-worker dask
     LocalCluster, both with and without the cluster's start-up
     [cluster <= 0.6x serial].  Falls back to 27 ``transfer_paths``
     evaluations through dask directly if those modules are missing.
@@ -99,9 +99,10 @@ if str(ROOT) not in sys.path:
 
 import numpy as np  # noqa: E402
 
-from orchestrator.fmu_cache import ensure_fmus  # noqa: E402
-from orchestrator.master import Master, atomic_write_text  # noqa: E402
-from orchestrator.system import Experiment, case_parameters, shimmy_system  # noqa: E402
+from orchestrator.cosim.fmu_cache import ensure_fmus  # noqa: E402
+from orchestrator.cosim.master import Master, atomic_write_text  # noqa: E402
+from orchestrator.cosim.system import Experiment  # noqa: E402
+from orchestrator.shimmy.system import case_parameters, shimmy_system  # noqa: E402
 
 RESULTS = ROOT / "benchmarks" / "results" / "benchmarks.json"
 TORQUE = "steering.steering_torque"
@@ -310,8 +311,8 @@ def case_libcosim(paths, stop, repeat, step=1e-3):
     from libcosimpy.CosimObserver import CosimObserver
 
     from fmus.suspension.vehicle import load_vehicle
-    from orchestrator.master import simulate
-    from orchestrator.ssp import read_system, write_ssp
+    from orchestrator.cosim.master import simulate
+    from orchestrator.cosim.ssp import read_system, write_ssp
 
     log_output_level(CosimLogLevel.WARNING)
     tmp = Path(tempfile.mkdtemp(prefix="shimmy-bench-ssp-"))
@@ -354,7 +355,7 @@ def case_libcosim(paths, stop, repeat, step=1e-3):
 
 
 def case_monolithic(stop, repeat):
-    from orchestrator.monolithic import linear_system, simulate
+    from orchestrator.analysis.monolithic import linear_system, simulate
 
     case = case_parameters()
     simulate(case=case, stop_time=min(stop, 1.0), step=1e-3)  # warm-up
@@ -390,7 +391,7 @@ def case_modal(repeat):
 
 
 def case_transfer(repeat):
-    from orchestrator import transfer
+    from orchestrator.analysis import transfer
 
     f = np.linspace(1.0, 50.0, 2000)
     transfer.transfer_paths(f_hz=f)  # warm-up
@@ -409,18 +410,17 @@ def case_transfer(repeat):
 
 def _transfer_task(speed_kmh):
     """Stand-in study task: one transfer-path evaluation at 2000 frequencies."""
-    from orchestrator.transfer import transfer_paths
+    from orchestrator.analysis.transfer import transfer_paths
     transfer_paths(speed_kmh=float(speed_kmh), f_hz=np.linspace(1.0, 50.0, 2000))
     return float(speed_kmh)
 
 
 def case_taguchi(repeat, workers=2):
     try:
-        from orchestrator.distributed import local_client, run_tasks
-        from orchestrator.studies.taguchi_study import DEFAULT_CASE, taguchi_run
-        from orchestrator.taguchi import l27
-
         from fmus.suspension.vehicle import default_vehicle
+        from orchestrator.analysis.taguchi import l27
+        from orchestrator.cosim.distributed import local_client, run_tasks
+        from orchestrator.studies.taguchi_study import DEFAULT_CASE, taguchi_run
         X = l27()
         v = default_vehicle()
         args = [({"vehicle": v, "levels": X[r].tolist(), "response": "transfer",

@@ -14,8 +14,7 @@ import sys
 
 from fmus.suspension.multibody import MultibodyError
 from fmus.suspension.vehicle import VehicleError
-
-from .commands import CliError
+from orchestrator.commands import CliError
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import fmpy
 import pytest
 from fmpy.fmi2 import FMU2Slave
-
 from fmu_helpers import Session
+
 from fmus.framework.build import FMUS_DIR, SPECS, build_fmu, shipped_package
 from fmus.framework.native_build import NATIVE_DIR, config_header, host_requirements
 

@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.ssp import read_system, write_ssp
-from orchestrator.system import Experiment, case_parameters, shimmy_system
+from orchestrator.cosim.ssp import read_system, write_ssp
+from orchestrator.cosim.system import Experiment
+from orchestrator.shimmy.system import case_parameters, shimmy_system
 
-master = pytest.importorskip("orchestrator.master")
+master = pytest.importorskip("orchestrator.cosim.master")
 pytest.importorskip("libcosimpy")
 
 H = 1e-3

@@ -1,4 +1,4 @@
-"""orchestrator.distributed.run_tasks on REAL dask workers (issue 3, section 4):
+"""orchestrator.cosim.distributed.run_tasks on REAL dask workers (issue 3, section 4):
 a 2-worker LocalCluster of processes gives the same results as the serial
 loop (a numeric function and a real eigenanalysis), a task that kills its
 own worker is retried and nothing is lost, a task that always raises is
@@ -13,8 +13,13 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from orchestrator.distributed import (TaskError, add_scheduler_options,  # noqa: E402
-                                      run_tasks, scheduler_from_args, summarize_args)
+from orchestrator.cosim.distributed import (  # noqa: E402
+    TaskError,
+    add_scheduler_options,
+    run_tasks,
+    scheduler_from_args,
+    summarize_args,
+)
 
 
 # --- task functions: module level, so the worker processes can import them
@@ -26,7 +31,7 @@ def poly(x, a=1.0):
 
 def eigen_task(speed_kmh):
     """A real project task: eigenanalysis of the assembled system."""
-    from orchestrator.stability import eigen_analysis
+    from orchestrator.analysis.stability import eigen_analysis
 
     res = eigen_analysis(None, speed_kmh)
     return [(m["frequency_hz"], m["damping_ratio"], m["label"], m["phase"])
@@ -157,7 +162,7 @@ def test_eigen_analysis_equals_serial(client):
 
 def test_stability_map_distributed_equals_serial(client):
     """The stability map with one task per speed on the cluster."""
-    from orchestrator.stability import stability_map
+    from orchestrator.analysis.stability import stability_map
 
     speeds = [15.0, 30.0, 50.0, 90.0, 140.0]
     serial = stability_map(speeds_kmh=speeds)
@@ -242,8 +247,8 @@ def test_summary_and_options():
 
 
 def test_unreachable_scheduler_is_a_clear_error(monkeypatch):
-    from orchestrator import distributed as d
-    from orchestrator.distributed import DistributedError
+    from orchestrator.cosim import distributed as d
+    from orchestrator.cosim.distributed import DistributedError
 
     monkeypatch.setattr(d, "CONNECT_TIMEOUT_S", 1.0)
 

@@ -8,12 +8,12 @@ import zipfile
 
 import fmpy
 import pytest
-
 from fmu_helpers import Session
+
 from fmus.framework import docs
 from fmus.framework.build import FMUS_DIR, SPECS, BuildError, build_fmu, shipped_package
 from fmus.suspension.vehicle import default_vehicle
-from orchestrator.parameters import vehicle_parameters
+from orchestrator.shimmy.parameters import vehicle_parameters
 
 
 def test_shipped_code_has_names_unique_to_each_fmu(fmu_paths):

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from fmus.framework.build import FMUS_DIR, SPECS, build_environment
-from orchestrator.fmu_cache import current_environment, ensure_fmus, source_key
+from orchestrator.cosim.fmu_cache import current_environment, ensure_fmus, source_key
 
 REPO = FMUS_DIR.parent
 OTHER = "3.13"
@@ -61,7 +61,7 @@ def other_python(tmp_path_factory):
 
 def _foreign_entry(other_python, cache):
     """Fill ``cache`` through the other environment's own ensure_fmus; returns its entry."""
-    code = ("import sys; from orchestrator.fmu_cache import ensure_fmus; "
+    code = ("import sys; from orchestrator.cosim.fmu_cache import ensure_fmus; "
             "print(next(iter(ensure_fmus(sys.argv[1]).values())).parent)")
     env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": str(cache),
            "PYTHONPATH": str(REPO)}

@@ -70,8 +70,8 @@ def ours(ssp, tmp_path_factory):
     """Steering torque of our master on the SSP: ``shimmy run --system``'s
     default scheme and our plain Jacobi (outputs as read after doStep, as
     FMPy and libcosim record them)."""
-    from orchestrator.master import Master
-    from orchestrator.ssp import read_system
+    from orchestrator.cosim.master import Master
+    from orchestrator.cosim.ssp import read_system
 
     system = read_system(ssp, extract_dir=tmp_path_factory.mktemp("ours"))
     default = Master(system, outputs=[TORQUE]).run()

@@ -3,7 +3,6 @@ through libcosimpy) gives the same outputs as fmpy's FMU2Slave."""
 
 import numpy as np
 import pytest
-
 from fmu_helpers import Session
 
 libcosimpy = pytest.importorskip("libcosimpy")

@@ -1,4 +1,4 @@
-"""The co-simulation master (orchestrator.master) through the built FMUs:
+"""The co-simulation master (orchestrator.cosim.master) through the built FMUs:
 accuracy against the monolithic LTI reference, convergence, Jacobi against
 a hand-written loop, failures, files."""
 
@@ -8,13 +8,19 @@ import math
 
 import numpy as np
 import pytest
-
 from fmu_helpers import Session
-from orchestrator import monolithic
-from orchestrator.master import (DEFAULT_ALGORITHM, DEFAULT_EXTRAPOLATION, Master, MasterError,
-                                 gauss_seidel_order, simulate)
-from orchestrator.system import Component, Connection, Experiment, System, case_parameters, \
-    shimmy_system
+
+from orchestrator.analysis import monolithic
+from orchestrator.cosim.master import (
+    DEFAULT_ALGORITHM,
+    DEFAULT_EXTRAPOLATION,
+    Master,
+    MasterError,
+    gauss_seidel_order,
+    simulate,
+)
+from orchestrator.cosim.system import Component, Connection, Experiment, System
+from orchestrator.shimmy.system import case_parameters, shimmy_system
 
 TORQUE, XL = "steering.steering_torque", "suspension.x_left"
 CASE = case_parameters(120.0, "D", 40.0, 1)

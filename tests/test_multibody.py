@@ -22,11 +22,24 @@ from numpy.testing import assert_allclose
 from scipy.spatial.transform import Rotation
 
 from fmus.suspension.modal import partition, reduce
-from fmus.suspension.multibody import (AxialSpring, Body, Bushing, ContactSpring,
-                                       Cylindrical, Fixed, Model, MultibodyError,
-                                       PointLoad, PointOnLine, Revolute, Spherical,
-                                       Translational, Universal, null_space_basis,
-                                       skew)
+from fmus.suspension.multibody import (
+    AxialSpring,
+    Body,
+    Bushing,
+    ContactSpring,
+    Cylindrical,
+    Fixed,
+    Model,
+    MultibodyError,
+    PointLoad,
+    PointOnLine,
+    Revolute,
+    Spherical,
+    Translational,
+    Universal,
+    null_space_basis,
+    skew,
+)
 
 RTOL = 1e-9  # closed forms (see module docstring)
 FD_STEP = 1e-6

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from fmu_helpers import Session
+
 from fmus.framework.build import shipped_package
 
 SCRIPT = textwrap.dedent("""

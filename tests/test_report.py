@@ -13,8 +13,16 @@ import sys
 
 import pytest
 
-from orchestrator.report import (Image, Note, Section, Table, html_document, png_data_uri,
-                                 unavailable, write_html)
+from orchestrator.report.html import (
+    Image,
+    Note,
+    Section,
+    Table,
+    html_document,
+    png_data_uri,
+    unavailable,
+    write_html,
+)
 
 TITLES = ("Vehicle", "K&amp;C (SPMD rig)", "Modes", "Transfer paths", "Stability map",
           "Run-up", "Taguchi L27")
@@ -82,8 +90,8 @@ def test_report_skip_and_required_failure(tmp_path, monkeypatch, capsys):
     """In process: a skipped section is a note; a failing required section
     is a red note in a report that is still written, and exit status 1; a
     failing optional section does not change the exit status."""
-    from orchestrator import report_sections
     from orchestrator.cli import main
+    from orchestrator.report import sections as report_sections
 
     def boom(*a, **k):
         raise RuntimeError("solver exploded at 17 Hz")

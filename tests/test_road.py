@@ -34,8 +34,16 @@ import pytest
 from scipy.integrate import quad
 from scipy.signal import coherence, welch
 
-from fmus.road.road import (GD_N0, N_MAX, N_MIN, RoadError, RoadProfile, SpeedProfile,
-                            class_psd, coherence_model)
+from fmus.road.road import (
+    GD_N0,
+    N_MAX,
+    N_MIN,
+    RoadError,
+    RoadProfile,
+    SpeedProfile,
+    class_psd,
+    coherence_model,
+)
 
 LONG = 40000.0  # m
 DX = 0.1        # m, Nyquist 5 cycle/m > N_MAX

@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
-                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                       fmi2CallbackLoggerTYPE, free)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    calloc,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    free,
+)
 from fmpy.validation import validate_fmu
 
 from fmus.road.fmu import Road
@@ -46,8 +52,9 @@ class Logged:
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:
-            from fmpy.logging import addLoggerProxy
             from ctypes import byref
+
+            from fmpy.logging import addLoggerProxy
             addLoggerProxy(byref(cb))
         except ImportError:  # older fmpy: plain callback
             pass
@@ -141,7 +148,7 @@ def test_defaults_are_the_main_job_road():
     """The Road FMU's defaults are the road of the shipped main job (the
     orchestrator's case parameters: ISO 8608 class D, seed 1, 120 km/h), so
     an FMU left at its defaults runs the shipped case."""
-    from orchestrator.system import case_parameters
+    from orchestrator.shimmy.system import case_parameters
 
     start = {v.name: v.start for v in Road.VARIABLES if v.causality == "parameter"}
     main = case_parameters()["road"]

@@ -1,4 +1,4 @@
-"""SSP 1.0 export / import / validation of systems (orchestrator.ssp), the
+"""SSP 1.0 export / import / validation of systems (orchestrator.cosim.ssp), the
 `shimmy export-ssp` and `shimmy validate` commands, and libcosim running the
 exported archive unchanged."""
 
@@ -11,10 +11,19 @@ from xml.etree import ElementTree as ET
 
 import pytest
 
-from orchestrator.ssp import (NS, SspError, model_variables, read_document, read_system,
-                              validate_file, validate_system, write_ssd, write_ssp)
-from orchestrator.system import (Connection, Experiment, case_parameters,
-                                 shimmy_system)
+from orchestrator.cosim.ssp import (
+    NS,
+    SspError,
+    model_variables,
+    read_document,
+    read_system,
+    validate_file,
+    validate_system,
+    write_ssd,
+    write_ssp,
+)
+from orchestrator.cosim.system import Connection, Experiment
+from orchestrator.shimmy.system import case_parameters, shimmy_system
 
 ROOT = Path(__file__).resolve().parent.parent
 MODELS = ("Suspension", "Tire", "Road", "Steering")
@@ -55,7 +64,7 @@ def exported(tmp_path_factory, fmus, vehicle):
 # ------------------------------------------------------------------ round trip
 
 def test_no_pythonfmu_import():
-    code = "import sys, orchestrator.ssp; assert 'pythonfmu' not in sys.modules"
+    code = "import sys, orchestrator.cosim.ssp; assert 'pythonfmu' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
 
 

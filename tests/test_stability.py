@@ -12,9 +12,13 @@ import sys
 import numpy as np
 import pytest
 
-from orchestrator.monolithic import linear_system
-from orchestrator.stability import (DEFAULT_SPEEDS_KMH, StabilityError, eigen_analysis,
-                                    stability_map)
+from orchestrator.analysis.monolithic import linear_system
+from orchestrator.analysis.stability import (
+    DEFAULT_SPEEDS_KMH,
+    StabilityError,
+    eigen_analysis,
+    stability_map,
+)
 
 SUSPENSION_LABELS = {"wheel_hop", "wheel_longitudinal", "wheel_camber", "steer"}
 
@@ -100,7 +104,7 @@ def test_low_speed_shimmy_is_flagged(smap):
 def test_hands_on_driver_changes_the_map():
     """A case override reaches the steering model: a driver's hands
     (stiffness and damping on the wheel) remove the low-speed instability."""
-    from orchestrator.system import case_parameters
+    from orchestrator.shimmy.system import case_parameters
 
     case = case_parameters()
     case["steering"] = {"steering.hand_stiffness_Nm_per_rad": 30.0,

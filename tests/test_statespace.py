@@ -6,8 +6,12 @@ import pytest
 
 from fmus.suspension.mcpherson import build_suspension
 from fmus.suspension.modal import modal_analysis
-from fmus.suspension.statespace import (input_names, output_names, state_space_matrices,
-                                        to_statespace)
+from fmus.suspension.statespace import (
+    input_names,
+    output_names,
+    state_space_matrices,
+    to_statespace,
+)
 
 
 @pytest.fixture(scope="module")

@@ -17,13 +17,21 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Error
 from fmpy.validation import validate_fmu
-
 from fmu_helpers import Session
+
 from fmus.steering.fmu import PARAMETER_FIELDS, VARIABLES, Steering
-from fmus.steering.steering import (FEEDTHROUGH_STRUCTURE, OUTPUTS, SteeringIntegrator,
-                                    SteeringParameterError, SteeringParameters, foh_error_bound,
-                                    frequency_response, gear_ratio, state_space,
-                                    upper_state_space)
+from fmus.steering.steering import (
+    FEEDTHROUGH_STRUCTURE,
+    OUTPUTS,
+    SteeringIntegrator,
+    SteeringParameterError,
+    SteeringParameters,
+    foh_error_bound,
+    frequency_response,
+    gear_ratio,
+    state_space,
+    upper_state_space,
+)
 
 OUT = [n for n, _, _ in OUTPUTS]
 STEERING_DIR = Path(__file__).resolve().parent.parent / "fmus" / "steering"

@@ -15,8 +15,14 @@ from scipy.optimize import linear_sum_assignment
 from fmus.steering import steering as st
 from fmus.suspension.mcpherson import build_suspension
 from fmus.suspension.statespace import StateSpaceModel, state_space_matrices
-from fmus.suspension.steering_gear import (GEAR_INPUTS, GEAR_OUTPUTS, GearParameterError,
-                                           GearParameters, gear_ratio, with_steering_gear)
+from fmus.suspension.steering_gear import (
+    GEAR_INPUTS,
+    GEAR_OUTPUTS,
+    GearParameterError,
+    GearParameters,
+    gear_ratio,
+    with_steering_gear,
+)
 
 #: Gear fields shared with the whole-column reference (SteeringParameters).
 GEAR_KEYS = ("column_inertia", "intermediate_shaft", "c_factor", "column_damping",

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-
 from fmu_helpers import Session
-from fmus.suspension.mcpherson import build_suspension
+
 from fmus.suspension.fmu import GEAR_FIELDS, VARIABLES
+from fmus.suspension.mcpherson import build_suspension
 from fmus.suspension.statespace import input_names, output_names, state_space_matrices
 from fmus.suspension.steering_gear import GearParameters, gear_ratio, with_steering_gear
 from fmus.suspension.vehicle import SCHEMA, default_vehicle, set_value

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from fmus.suspension.vehicle import default_vehicle
+from orchestrator.analysis.taguchi import l27
 from orchestrator.studies import taguchi_study as ts
-from orchestrator.taguchi import l27
 
 
 @pytest.fixture(scope="module")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from fmus.framework.docs import render
 from fmus.framework.build import FMUS_DIR
+from fmus.framework.docs import render
 from fmus.suspension.vehicle import SCHEMA, default_vehicle, get
 from fmus.tire import tire
 from fmus.tire.fmu import VARIABLES, Tire

@@ -8,10 +8,18 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-
 from fmu_helpers import Session
-from fmus.tire.tire import (DEFAULTS, DIRECT_DEPENDENCIES, EXOGENOUS, LINEAR_INPUTS, OUTPUTS,
-                            SIDES, linearize, unbalance_excitation)
+
+from fmus.tire.tire import (
+    DEFAULTS,
+    DIRECT_DEPENDENCIES,
+    EXOGENOUS,
+    LINEAR_INPUTS,
+    OUTPUTS,
+    SIDES,
+    linearize,
+    unbalance_excitation,
+)
 
 OUT = [n for n, *_ in OUTPUTS]
 P = DEFAULTS

@@ -15,11 +15,16 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from orchestrator import monolithic
-from orchestrator.monolithic import label, linear_system
-from orchestrator.system import case_parameters
-from orchestrator.transfer import (INPUTS, PATH_OUTPUTS, estimate_frf, frequency_response,
-                                   transfer_paths)
+from orchestrator.analysis import monolithic
+from orchestrator.analysis.monolithic import label, linear_system
+from orchestrator.analysis.transfer import (
+    INPUTS,
+    PATH_OUTPUTS,
+    estimate_frf,
+    frequency_response,
+    transfer_paths,
+)
+from orchestrator.shimmy.system import case_parameters
 
 V_KMH = 120.0
 F_HZ = np.linspace(1.0, 50.0, 2000)
@@ -224,7 +229,7 @@ def test_speed_of_2000_frequencies():
 
 
 def test_bad_requests():
-    from orchestrator.transfer import TransferError
+    from orchestrator.analysis.transfer import TransferError
 
     for v in (0.0, -10.0, float("nan"), float("inf")):
         with pytest.raises(TransferError, match="speed"):

@@ -6,10 +6,10 @@ excited by the Excitation FMU's broadband multisine on the tires' Fx_ext
 import numpy as np
 import pytest
 
-from orchestrator.master import Master
-from orchestrator.system import Component, Connection, Experiment, case_parameters, \
-    shimmy_system
-from orchestrator.transfer import estimate_frf, transfer_paths
+from orchestrator.analysis.transfer import estimate_frf, transfer_paths
+from orchestrator.cosim.master import Master
+from orchestrator.cosim.system import Component, Connection, Experiment
+from orchestrator.shimmy.system import case_parameters, shimmy_system
 
 PERIOD = 4.096   # s: the multisine period = one Welch segment at 1 kHz
 N_PERIODS = 5    # the first is dropped as transient

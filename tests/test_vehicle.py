@@ -12,9 +12,15 @@ import pytest
 
 from fmus.suspension.mcpherson import build_suspension, mirror
 from fmus.suspension.multibody import Body, Model, MultibodyError, Spherical
-from fmus.suspension.vehicle import (SCHEMA, VehicleError, default_vehicle,
-                                     default_vehicle_path, dump_vehicle, load_vehicle,
-                                     to_toml)
+from fmus.suspension.vehicle import (
+    SCHEMA,
+    VehicleError,
+    default_vehicle,
+    default_vehicle_path,
+    dump_vehicle,
+    load_vehicle,
+    to_toml,
+)
 
 
 @pytest.fixture(scope="module")

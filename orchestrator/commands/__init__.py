@@ -24,8 +24,11 @@ import json
 import math
 import sys
 
+from orchestrator.cosim.files import jsonable
+
 __all__ = ["CliError", "add_vehicle_option", "add_json_option", "load_vehicle_arg",
-           "print_json", "positive_int", "nonnegative_int", "jsonable"]
+           "print_json", "positive_int", "nonnegative_int", "jsonable", "number",
+           "fmu_paths_arg"]
 
 
 class CliError(Exception):
@@ -70,19 +73,40 @@ positive_int = _int_type(1)
 nonnegative_int = _int_type(0)
 
 
-def jsonable(x):
-    """Plain JSON types (numpy scalars/arrays -> floats/lists, NaN/inf -> None)."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if hasattr(x, "tolist"):
-        return jsonable(x.tolist())
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    return x
-
-
 def print_json(obj, file=None):
     json.dump(jsonable(obj), file or sys.stdout, indent=2, allow_nan=False)
     (file or sys.stdout).write("\n")
+
+
+def number(option, low=None, low_open=False, high=None):
+    """argparse type: a finite float in range; the error names the range
+    (argparse adds the option name)."""
+    def parse(text):
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        rng = []
+        if low is not None:
+            rng.append(f"{'>' if low_open else '>='} {low:g}")
+        if high is not None:
+            rng.append(f"<= {high:g}")
+        allowed = "allowed finite" + (", " + " and ".join(rng) if rng else "")
+        if not math.isfinite(x) or (low is not None and (x <= low if low_open else x < low)) \
+                or (high is not None and x > high):
+            raise argparse.ArgumentTypeError(f"{text} is out of range: {allowed}")
+        return x
+    parse.__name__ = option
+    return parse
+
+
+def fmu_paths_arg(args, quiet=False):
+    """Model -> FMU path from ``--fmu-dir`` (pre-built FMUs) or the cache;
+    a bad folder is a :class:`CliError`."""
+    from orchestrator.cosim.fmu_cache import FmuDirError, fmu_paths
+
+    log = None if quiet else (lambda msg: print(f"shimmy: {msg}", file=sys.stderr))
+    try:
+        return fmu_paths(getattr(args, "fmu_dir", None), log=log)
+    except FmuDirError as exc:
+        raise CliError(str(exc)) from None

@@ -3,7 +3,13 @@ Excitation) with pythonfmu, completed modelDescription and native loader."""
 
 from __future__ import annotations
 
-from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
+from orchestrator.commands import (
+    CliError,
+    add_json_option,
+    add_vehicle_option,
+    load_vehicle_arg,
+    print_json,
+)
 
 
 def register(subparsers):
@@ -30,8 +36,7 @@ def register(subparsers):
 
 def run(args):
     from fmus.framework.build import SPECS, BuildError, build_fmu
-
-    from orchestrator.parameters import vehicle_parameters
+    from orchestrator.shimmy.parameters import vehicle_parameters
 
     models = args.only or list(SPECS)
     for m in models:

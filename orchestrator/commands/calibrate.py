@@ -8,7 +8,13 @@ from __future__ import annotations
 
 import os
 
-from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
+from orchestrator.commands import (
+    CliError,
+    add_json_option,
+    add_vehicle_option,
+    load_vehicle_arg,
+    print_json,
+)
 
 
 def register(subparsers):

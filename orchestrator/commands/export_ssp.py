@@ -9,8 +9,15 @@ import math
 import os
 from pathlib import Path
 
-from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
-from ..ssp import SspError
+from orchestrator.commands import (
+    CliError,
+    add_json_option,
+    add_vehicle_option,
+    fmu_paths_arg,
+    load_vehicle_arg,
+    print_json,
+)
+from orchestrator.cosim.ssp import SspError
 
 ERRORS = (SspError,)
 
@@ -77,25 +84,10 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
-def _fmu_paths(args):
-    if args.fmu_dir is None:
-        from ..fmu_cache import ensure_fmus
-
-        return {m: str(p) for m, p in ensure_fmus(
-            log=None if args.json else (lambda msg: print(msg, flush=True))).items()}
-    d = Path(args.fmu_dir)
-    if not d.is_dir():
-        raise CliError(f"--fmu-dir {args.fmu_dir!r} is not a directory")
-    missing = [f"{m}.fmu" for m in MODELS if not (d / f"{m}.fmu").is_file()]
-    if missing:
-        raise CliError(f"--fmu-dir {args.fmu_dir!r} has no {', '.join(missing)} "
-                       f"(build them with `shimmy build-fmus --out {args.fmu_dir}`)")
-    return {m: str((d / f"{m}.fmu").resolve()) for m in MODELS}
-
-
 def run(args):
-    from ..ssp import validate_system, write_ssp
-    from ..system import Experiment, case_parameters, shimmy_system
+    from orchestrator.cosim.ssp import validate_system, write_ssp
+    from orchestrator.cosim.system import Experiment
+    from orchestrator.shimmy.system import case_parameters, shimmy_system
 
     out = args.out
     if not out.lower().endswith(".ssp"):
@@ -111,7 +103,7 @@ def run(args):
     vehicle = load_vehicle_arg(args)
     case = case_parameters(speed_kmh=args.speed_kmh, road_class=args.road_class,
                            unbalance_g=args.unbalance_g)
-    system = shimmy_system(_fmu_paths(args), vehicle, case,
+    system = shimmy_system({m: str(p) for m, p in fmu_paths_arg(args, quiet=args.json).items()}, vehicle, case,
                            Experiment(0.0, args.stop_time, args.step))
     problems = validate_system(system)
     if problems:  # never hand out a system that does not validate

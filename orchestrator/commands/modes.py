@@ -5,11 +5,19 @@ from __future__ import annotations
 
 import os
 
-from . import (add_json_option, add_vehicle_option, load_vehicle_arg, nonnegative_int,
-               print_json)
+from orchestrator.commands import (
+    add_json_option,
+    add_vehicle_option,
+    load_vehicle_arg,
+    nonnegative_int,
+    print_json,
+)
 
 CONDITIONS = ("standing", "rolling")
 DEFAULT_OUT = os.path.join("out", "modes")
+
+
+from orchestrator.analysis.modes import compute
 
 
 def register(subparsers):
@@ -37,21 +45,13 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
-def compute(vehicle, condition):
-    from fmus.suspension.mcpherson import build_suspension
-    from fmus.suspension.modal import modal_analysis
-
-    sus = build_suspension(vehicle, condition)
-    return sus, modal_analysis(sus)
-
-
 def run(args):
     vehicle = load_vehicle_arg(args)
     sus, res = compute(vehicle, args.condition)
     pngs = {}
     count = min(args.count, len(res.modes))
     if count:
-        from ..plots import mode_shape_png
+        from orchestrator.report.plots import mode_shape_png
 
         for i, m in enumerate(res.modes[:count], start=1):
             path = os.path.join(args.out, f"mode_{i:02d}.png")

@@ -11,12 +11,12 @@ import textwrap
 import time
 import traceback
 
-from . import add_json_option, add_vehicle_option, load_vehicle_arg, print_json
+from orchestrator.commands import add_json_option, add_vehicle_option, load_vehicle_arg, print_json
 
 DEFAULT_OUT = os.path.join("out", "report")
 FILENAME = "report.html"
 
-#: key, title, required, builder name in orchestrator.report_sections,
+#: key, title, required, builder name in orchestrator.report.sections,
 #: distributed (takes scheduler/progress).
 SECTIONS = (
     ("vehicle", "Vehicle", True, "vehicle_section", False),
@@ -31,7 +31,7 @@ KEYS = tuple(s[0] for s in SECTIONS)
 
 
 def _errors():
-    from ..distributed import DistributedError
+    from orchestrator.cosim.distributed import DistributedError
     return (DistributedError,)
 
 
@@ -39,7 +39,7 @@ ERRORS = _errors()
 
 
 def register(subparsers):
-    from ..distributed import add_scheduler_options
+    from orchestrator.cosim.distributed import add_scheduler_options
 
     p = subparsers.add_parser(
         "report", help="one self-contained HTML report: vehicle, K&C, modes, transfer "
@@ -86,7 +86,7 @@ class _Scheduler:
     started at first use and closed at the end."""
 
     def __init__(self, args):
-        from ..distributed import scheduler_from_args
+        from orchestrator.cosim.distributed import scheduler_from_args
 
         self.value = scheduler_from_args(args)
         self.workers = getattr(args, "workers", None)
@@ -104,14 +104,14 @@ class _Scheduler:
         if self.value is not None:
             return self.value
         if self.client is None:
-            from ..distributed import local_client
+            from orchestrator.cosim.distributed import local_client
 
             self.client = local_client(self.workers)
         return self.client
 
     def close(self):
         if self.client is not None:
-            from ..distributed import _close_local
+            from orchestrator.cosim.distributed import _close_local
 
             _close_local(self.client)
             self.client = None
@@ -125,8 +125,8 @@ def build_report(vehicle, source, png_dir, quick=False, skip=(), scheduler=None,
                  progress=True, log=_say):
     """Run the sections; returns ``(sections, records)`` where records are
     dicts ``key, title, required, status, reason, seconds``."""
-    from .. import report_sections as rs
-    from ..report import Raw, Section, unavailable
+    from orchestrator.report.html import Raw, Section, unavailable
+    from orchestrator.report import sections as rs
 
     sections, records = [], []
     n = len(SECTIONS)
@@ -179,7 +179,7 @@ def build_report(vehicle, source, png_dir, quick=False, skip=(), scheduler=None,
 def run(args):
     import tempfile
 
-    from ..report import Note, Section, Table, html_document, write_html
+    from orchestrator.report.html import Note, Section, Table, html_document, write_html
 
     vehicle = load_vehicle_arg(args)
     source = args.vehicle or "shipped default"

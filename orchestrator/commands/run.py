@@ -8,45 +8,34 @@ import math
 import os
 import sys
 
-from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
-from ..master import (ALGORITHMS, DEFAULT_ALGORITHM, DEFAULT_EXTRAPOLATION, EXTRAPOLATIONS,
-                      MasterError)
-from ..monolithic import MonolithicError
+from orchestrator.analysis.monolithic import MonolithicError
+from orchestrator.commands import (
+    CliError,
+    add_json_option,
+    add_vehicle_option,
+    fmu_paths_arg,
+    load_vehicle_arg,
+    number,
+    print_json,
+)
+from orchestrator.cosim.master import (
+    ALGORITHMS,
+    DEFAULT_ALGORITHM,
+    DEFAULT_EXTRAPOLATION,
+    EXTRAPOLATIONS,
+    MasterError,
+)
+from orchestrator.shimmy.signals import ACCEL, BAND_HZ, TORQUE, band_metrics
 
 ERRORS = (MasterError, MonolithicError)
 
 DEFAULT_OUT = os.path.join("out", "run")
-BAND_HZ = (13.0, 18.0)
 ROAD_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H", "none")
 
 #: Recorded outputs of the shipped system (the monolithic model has all of them).
 _STEERING = ("steering_torque", "column_torque", "steering_wheel_angle", "steering_wheel_rate",
              "steering_wheel_acceleration")
 _TIRE = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
-ACCEL = "steering.steering_wheel_acceleration"
-TORQUE = "steering.steering_torque"
-
-
-def _number(option, low=None, low_open=False, high=None):
-    """argparse type: a finite float in range; the error names the range
-    (argparse adds the option name)."""
-    def parse(text):
-        try:
-            x = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        rng = []
-        if low is not None:
-            rng.append(f"{'>' if low_open else '>='} {low:g}")
-        if high is not None:
-            rng.append(f"<= {high:g}")
-        allowed = "allowed finite" + (", " + " and ".join(rng) if rng else "")
-        if not math.isfinite(x) or (low is not None and (x <= low if low_open else x < low)) \
-                or (high is not None and x > high):
-            raise argparse.ArgumentTypeError(f"{text} is out of range: {allowed}")
-        return x
-    parse.__name__ = option
-    return parse
 
 
 def _seed(text):
@@ -80,18 +69,18 @@ def register(subparsers):
                     "complete, 1 an FMU failed (results so far written, marked "
                     "incomplete), 2 a bad option value.")
     add_vehicle_option(p)
-    p.add_argument("--speed-kmh", type=_number("speed", 0.0), default=120.0,
+    p.add_argument("--speed-kmh", type=number("speed", 0.0), default=120.0,
                    help="constant vehicle speed [km/h] (the hands-off system shimmies "
                         "below about 30 km/h; default 120)")
     p.add_argument("--road-class", type=_road_class, default="D",
                    help="ISO 8608 road class A-H, or 'none' (flat); default D")
-    p.add_argument("--unbalance-g", type=_number("unbalance", 0.0), default=40.0,
+    p.add_argument("--unbalance-g", type=number("unbalance", 0.0), default=40.0,
                    help="static unbalance on the left wheel [g] (default 40)")
     p.add_argument("--seed", type=_seed, default=1, help="road random seed (default 1)")
-    p.add_argument("--stop-time", type=_number("time", 0.0, True), default=None,
+    p.add_argument("--stop-time", type=number("time", 0.0, True), default=None,
                    help="simulated time [s] (default 10; with --system: its default "
                         "experiment)")
-    p.add_argument("--step", type=_number("step", 0.0, True, 1.0), default=None,
+    p.add_argument("--step", type=number("step", 0.0, True, 1.0), default=None,
                    help="communication step [s] (default 0.001; with --system: its "
                         "default experiment)")
     p.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM,
@@ -119,46 +108,11 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
-# ----------------------------------------------------------------- metrics
-def band_metrics(t, accel, torque=None, band=BAND_HZ):
-    """Steering-wheel vibration metrics.
-
-    Method: Welch power spectral density of the steering-wheel rotational
-    acceleration (Hann window, segments of ``min(N, 2 s)`` i.e. 0.5 Hz
-    resolution, 50 % overlap, mean removed, one-sided); the band RMS is the
-    square root of the PSD integrated (rectangle rule) over
-    ``band[0] <= f <= band[1]``; the dominant frequency is the PSD peak
-    above 1 Hz.  The torque RMS is over the whole record, mean included.
-    """
-    import numpy as np
-    from scipy.signal import welch
-
-    out = {"band_hz": list(band), "accel_band_rms_rad_s2": None, "dominant_frequency_hz": None,
-           "accel_rms_rad_s2": None, "steering_torque_rms_Nm": None, "psd": None}
-    if torque is not None and len(torque):
-        out["steering_torque_rms_Nm"] = float(np.sqrt(np.mean(np.square(torque))))
-    if accel is None or len(t) < 4:
-        return out
-    dt = float(t[1] - t[0])
-    nper = int(min(len(accel), round(2.0 / dt)))
-    f, P = welch(accel, fs=1.0 / dt, window="hann", nperseg=nper, noverlap=nper // 2,
-                 detrend="constant", scaling="density")
-    df = f[1] - f[0]
-    m = (f >= band[0]) & (f <= band[1])
-    out["accel_band_rms_rad_s2"] = float(np.sqrt(np.sum(P[m]) * df))
-    out["accel_rms_rad_s2"] = float(np.sqrt(np.mean(np.square(accel))))
-    hi = f > 1.0
-    if np.any(hi) and np.any(P[hi] > 0):
-        out["dominant_frequency_hz"] = float(f[hi][np.argmax(P[hi])])
-    out["psd"] = (f, P)
-    return out
-
-
 def _plots(out_dir, t, cols, data, metrics, title):
     import numpy as np
     from matplotlib.figure import Figure
 
-    from ..plots import save_figure
+    from orchestrator.report.plots import save_figure
 
     idx = {c: j for j, c in enumerate(cols)}
     wanted = [c for c in (TORQUE, ACCEL, "suspension.x_left", "suspension.rack_y")
@@ -210,20 +164,6 @@ def _plots(out_dir, t, cols, data, metrics, title):
 
 
 # --------------------------------------------------------------------- run
-def _fmu_paths(args):
-    from pathlib import Path
-
-    if args.fmu_dir:
-        d = Path(args.fmu_dir)
-        paths = {m: d / f"{m}.fmu" for m in ("Suspension", "Tire", "Road", "Steering")}
-        missing = [str(p) for p in paths.values() if not p.exists()]
-        if missing:
-            raise CliError(f"--fmu-dir {args.fmu_dir}: missing {', '.join(missing)}")
-        return paths
-    from ..fmu_cache import ensure_fmus
-    return ensure_fmus(log=lambda msg: print(f"shimmy: {msg}", file=sys.stderr))
-
-
 def shimmy_outputs(system):
     """The recorded outputs of the shipped system."""
     import fmpy
@@ -240,8 +180,9 @@ def run(args):
 
     import numpy as np
 
-    from ..master import Master, Result
-    from ..system import Experiment, case_parameters, shimmy_system
+    from orchestrator.cosim.master import Master, Result
+    from orchestrator.cosim.system import Experiment
+    from orchestrator.shimmy.system import case_parameters, shimmy_system
 
     if args.system and args.monolithic:
         raise CliError("--monolithic applies to the shipped system, not to --system")
@@ -249,7 +190,7 @@ def run(args):
     tmp = None
     try:
         if args.system:
-            from .. import ssp
+            from orchestrator.cosim import ssp
             if not os.path.exists(args.system):
                 raise CliError(f"--system {args.system}: no such file")
             tmp = tempfile.mkdtemp(prefix="shimmy-ssp-")
@@ -267,7 +208,7 @@ def run(args):
             args.step = 1e-3 if args.step is None else args.step
             args.stop_time = 10.0 if args.stop_time is None else args.stop_time
             case = case_parameters(args.speed_kmh, args.road_class, args.unbalance_g, args.seed)
-            paths = None if args.monolithic else _fmu_paths(args)
+            paths = None if args.monolithic else fmu_paths_arg(args)
             exp = Experiment(0.0, args.stop_time, args.step)
             if args.monolithic:
                 system = None
@@ -280,7 +221,7 @@ def run(args):
         if args.monolithic:
             import time as _t
 
-            from .. import monolithic
+            from orchestrator.analysis import monolithic
             n = args.stop_time / args.step
             if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
                 raise CliError(f"--stop-time {args.stop_time:g} must be a positive multiple "

@@ -9,10 +9,23 @@ import math
 import os
 import sys
 
-from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
-from .run import _fmu_paths, _number
-from ..studies.runup import (DEFAULT_ACCELERATION, DEFAULT_MASSES_G, DEFAULT_RESIDUAL_G,
-                             FS_OUT, NFFT, RunupError)
+from orchestrator.commands import (
+    CliError,
+    add_json_option,
+    add_vehicle_option,
+    fmu_paths_arg,
+    load_vehicle_arg,
+    number,
+    print_json,
+)
+from orchestrator.studies.runup import (
+    DEFAULT_ACCELERATION,
+    DEFAULT_MASSES_G,
+    DEFAULT_RESIDUAL_G,
+    FS_OUT,
+    NFFT,
+    RunupError,
+)
 
 ERRORS = (RunupError,)
 DEFAULT_OUT = os.path.join("out", "runup")
@@ -45,23 +58,23 @@ def register(subparsers):
     add_vehicle_option(p)
     p.add_argument("--masses", type=_masses, default=list(DEFAULT_MASSES_G),
                    help="added unbalance masses [g], comma-separated (default 0,20,40,60,80)")
-    p.add_argument("--acceleration", type=_number("acceleration", 0.0, True, 20.0),
+    p.add_argument("--acceleration", type=number("acceleration", 0.0, True, 20.0),
                    default=DEFAULT_ACCELERATION,
                    help=f"ramp acceleration [m/s2] (default {DEFAULT_ACCELERATION:g}: "
                         "40 -> 140 km/h in 37 s)")
-    p.add_argument("--residual-g", type=_number("residual", 0.0), default=DEFAULT_RESIDUAL_G,
+    p.add_argument("--residual-g", type=number("residual", 0.0), default=DEFAULT_RESIDUAL_G,
                    help="residual static unbalance [g] on the same wheel, 90 deg from the "
                         f"added mass (default {DEFAULT_RESIDUAL_G:g}: workshop tolerance; 0: "
                         "the 0 g run is identically zero)")
-    p.add_argument("--v-start", type=_number("speed", 0.0, True), default=40.0,
+    p.add_argument("--v-start", type=number("speed", 0.0, True), default=40.0,
                    help="ramp start speed [km/h] (default 40)")
-    p.add_argument("--v-end", type=_number("speed", 0.0, True), default=140.0,
+    p.add_argument("--v-end", type=number("speed", 0.0, True), default=140.0,
                    help="ramp end speed [km/h] (default 140)")
-    p.add_argument("--settle", type=_number("time", 0.0), default=2.0,
+    p.add_argument("--settle", type=number("time", 0.0), default=2.0,
                    help="time at the start speed before the ramp [s] (default 2)")
-    p.add_argument("--step", type=_number("step", 0.0, True, 0.01), default=1e-3,
+    p.add_argument("--step", type=number("step", 0.0, True, 0.01), default=1e-3,
                    help="communication step [s] (default 0.001)")
-    p.add_argument("--softening", type=_number("softening", 0.0), default=None,
+    p.add_argument("--softening", type=number("softening", 0.0), default=None,
                    metavar="COEFF",
                    help="opt-in amplitude-dependent G-bush fore-aft stiffness k_eff = k0 / "
                         "(1 + COEFF a), a the wheel-centre fore-aft wheel-order amplitude "
@@ -92,16 +105,16 @@ def _table(cases):
 def run(args):
     import json
 
-    from ..master import atomic_write_text
-    from ..studies.runup import runup_study
-    from . import jsonable
+    from orchestrator.cosim.files import jsonable
+    from orchestrator.cosim.master import atomic_write_text
+    from orchestrator.studies.runup import runup_study
 
     if args.v_end <= args.v_start:
         raise CliError(f"--v-end {args.v_end:g} must exceed --v-start {args.v_start:g}")
     if args.serial and args.scheduler:
         raise CliError("--serial and --scheduler exclude each other")
     vehicle = load_vehicle_arg(args)
-    paths = _fmu_paths(args)
+    paths = fmu_paths_arg(args)
     scheduler = "serial" if args.serial else args.scheduler
     res = runup_study(paths, vehicle, args.masses, args.acceleration, args.step,
                       args.residual_g, args.softening, scheduler=scheduler,
@@ -126,8 +139,8 @@ def run(args):
     summary["files"]["tracking_json"] = atomic_write_text(
         os.path.join(args.out, "tracking.json"), json.dumps(jsonable(tracking)) + "\n")
     # The study's own self-contained report (tables, embedded plots).
-    from ..report import Section, html_document, write_html
-    from ..report_sections import runup_blocks
+    from orchestrator.report.html import Section, html_document, write_html
+    from orchestrator.report.sections import runup_blocks
     summary["files"]["report_html"] = write_html(
         os.path.join(args.out, "report.html"),
         html_document("shimmy-cosim run-up", [Section("Run-up", runup_blocks(res))],

@@ -6,8 +6,14 @@ from __future__ import annotations
 
 import os
 
-from . import (CliError, add_json_option, add_vehicle_option, load_vehicle_arg,
-               positive_int, print_json)
+from orchestrator.commands import (
+    CliError,
+    add_json_option,
+    add_vehicle_option,
+    load_vehicle_arg,
+    positive_int,
+    print_json,
+)
 
 DEFAULT_OUT = os.path.join("out", "spmd")
 

@@ -7,14 +7,20 @@ from __future__ import annotations
 import math
 import os
 
-from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
+from orchestrator.commands import (
+    CliError,
+    add_json_option,
+    add_vehicle_option,
+    load_vehicle_arg,
+    print_json,
+)
 
 DEFAULT_OUT = os.path.join("out", "stability")
 
 
 def _errors():
-    from ..distributed import DistributedError, TaskError
-    from ..stability import StabilityError
+    from orchestrator.analysis.stability import StabilityError
+    from orchestrator.cosim.distributed import DistributedError, TaskError
     return (StabilityError, DistributedError, TaskError)
 
 
@@ -45,14 +51,14 @@ def register(subparsers):
     p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"folder for the PNG (default: {DEFAULT_OUT})")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG")
-    from ..distributed import add_scheduler_options
+    from orchestrator.cosim.distributed import add_scheduler_options
     add_scheduler_options(p, "speeds")
     p.set_defaults(func=run)
 
 
 def parse_speeds(items):
     """``["10:200:5", "250"]`` -> sorted list of speeds [km/h]."""
-    from ..stability import DEFAULT_SPEEDS_KMH
+    from orchestrator.analysis.stability import DEFAULT_SPEEDS_KMH
 
     if not items:
         return list(DEFAULT_SPEEDS_KMH)
@@ -82,12 +88,12 @@ def parse_speeds(items):
 
 
 def run(args):
-    from .. import stability
+    from orchestrator.analysis import stability
 
     speeds = parse_speeds(args.speeds)
     if not (args.fmax == args.fmax and args.fmax > 0):
         raise CliError(f"--fmax {args.fmax!r}: allowed a frequency > 0 Hz")
-    from ..distributed import scheduler_from_args
+    from orchestrator.cosim.distributed import scheduler_from_args
 
     vehicle = load_vehicle_arg(args)
     # One eigenanalysis task per speed: a local dask cluster by default

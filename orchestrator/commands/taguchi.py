@@ -7,44 +7,37 @@ from __future__ import annotations
 import os
 import sys
 
-from . import CliError, add_json_option, add_vehicle_option, load_vehicle_arg, print_json
-from .run import _number
-from ..master import MasterError
-from ..studies.taguchi_study import TaguchiStudyError
+from orchestrator.commands import (
+    CliError,
+    add_json_option,
+    add_vehicle_option,
+    fmu_paths_arg,
+    load_vehicle_arg,
+    number,
+    print_json,
+)
+from orchestrator.cosim.master import MasterError
+from orchestrator.studies.taguchi_study import TaguchiStudyError
 
 
 def _errors():
-    errs = [TaguchiStudyError, MasterError]
-    try:
-        from ..distributed import DistributedError
-        errs.append(DistributedError)
-    except ImportError:
-        pass
-    return tuple(errs)
+    from orchestrator.cosim.distributed import DistributedError
+
+    return (TaguchiStudyError, MasterError, DistributedError)
 
 
-ERRORS = _errors()
 DEFAULT_OUT = os.path.join("out", "taguchi")
 
 
 def _scheduler_options(p):
-    try:
-        from ..distributed import add_scheduler_options
-    except ImportError:
-        g = p.add_mutually_exclusive_group()
-        g.add_argument("--serial", action="store_true", help="run the 27 runs in this process")
-        g.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                       help="dask scheduler address (needs orchestrator.distributed)")
-        p.add_argument("--no-progress", dest="progress", action="store_false")
-        return
+    from orchestrator.cosim.distributed import add_scheduler_options
+
     add_scheduler_options(p, what="27 Taguchi runs")
 
 
 def _scheduler(args):
-    try:
-        from ..distributed import scheduler_from_args
-    except ImportError:
-        return "serial"
+    from orchestrator.cosim.distributed import scheduler_from_args
+
     return scheduler_from_args(args)
 
 
@@ -68,9 +61,9 @@ def register(subparsers):
                    help="transfer: expected band RMS from the LTI transfer functions (road "
                         "PSD + unbalance line; 0.15 s per run, default); cosim: band RMS of "
                         "a co-simulation per run (--stop-time each)")
-    p.add_argument("--stop-time", type=_number("time", 0.0, True), default=10.0,
+    p.add_argument("--stop-time", type=number("time", 0.0, True), default=10.0,
                    help="simulated time of each run with --response cosim [s] (default 10)")
-    p.add_argument("--confirm-time", type=_number("time", 0.0, True), default=51.2,
+    p.add_argument("--confirm-time", type=number("time", 0.0, True), default=51.2,
                    help="analysed time of each confirmation co-simulation [s], after 1 s "
                         "of settling (default 51.2: 8192 samples at 160 Hz, the paper's "
                         "0.0195 Hz resolution; >= 2 for a quick check)")
@@ -80,7 +73,7 @@ def register(subparsers):
                    default="monolithic",
                    help="time-domain check of the transfer response on runs 1, 14, 27 "
                         "(default: monolithic LTI simulation)")
-    p.add_argument("--agreement-time", type=_number("time", 0.0, True), default=10.0,
+    p.add_argument("--agreement-time", type=number("time", 0.0, True), default=10.0,
                    help="simulated time of each agreement run [s] (default 10)")
     p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"output folder (default {DEFAULT_OUT})")
@@ -93,9 +86,9 @@ def register(subparsers):
 
 
 def run(args):
-    from ..master import atomic_write_text
-    from ..studies.taguchi_study import effects_png, run_study
-    from . import jsonable
+    from orchestrator.cosim.files import jsonable
+    from orchestrator.cosim.master import atomic_write_text
+    from orchestrator.studies.taguchi_study import effects_png, run_study
 
     if args.confirm_time < 2.0 and not args.no_confirm:
         raise CliError(f"--confirm-time {args.confirm_time:g}: allowed >= 2 s (two 2 s "
@@ -120,18 +113,15 @@ def run(args):
     if not args.no_plots:
         files["effects_png"] = effects_png(rep, os.path.join(args.out, "taguchi_effects.png"))
         if rep.get("_spectra") is not None:
-            try:
-                from ..studies.runup import comparison_png
-            except ImportError:
-                comparison_png = None
-            if comparison_png is not None:
-                sp = rep["_spectra"]
-                files["confirmation_png"] = comparison_png(
-                    sp["before"], sp["after"], os.path.join(args.out, "confirmation.png"),
-                    ("initial design", "Taguchi optimum"))
+            from orchestrator.studies.runup import comparison_png
+
+            sp = rep["_spectra"]
+            files["confirmation_png"] = comparison_png(
+                sp["before"], sp["after"], os.path.join(args.out, "confirmation.png"),
+                ("initial design", "Taguchi optimum"))
     # The study's own self-contained report (tables, embedded plots).
-    from ..report import Section, html_document, write_html
-    from ..report_sections import taguchi_blocks
+    from orchestrator.report.html import Section, html_document, write_html
+    from orchestrator.report.sections import taguchi_blocks
     files["report_html"] = write_html(
         os.path.join(args.out, "report.html"),
         html_document("shimmy-cosim Taguchi L27",

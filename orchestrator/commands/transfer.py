@@ -8,14 +8,20 @@ from __future__ import annotations
 import math
 import os
 
-from . import (CliError, add_json_option, add_vehicle_option, load_vehicle_arg,
-               positive_int, print_json)
+from orchestrator.commands import (
+    CliError,
+    add_json_option,
+    add_vehicle_option,
+    load_vehicle_arg,
+    positive_int,
+    print_json,
+)
 
 DEFAULT_OUT = os.path.join("out", "transfer")
 
 
 def _errors():
-    from ..transfer import TransferError
+    from orchestrator.analysis.transfer import TransferError
     return (TransferError,)
 
 
@@ -69,7 +75,7 @@ def check_args(args):
 def run(args):
     import numpy as np
 
-    from .. import transfer
+    from orchestrator.analysis import transfer
 
     check_args(args)
     vehicle = load_vehicle_arg(args)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 
-from . import add_json_option, load_vehicle_arg, print_json
-from ..ssp import SspError
+from orchestrator.commands import add_json_option, load_vehicle_arg, print_json
+from orchestrator.cosim.ssp import SspError
 
 ERRORS = (SspError,)
 
@@ -31,7 +31,7 @@ def register(subparsers):
 
 
 def run(args):
-    from ..ssp import read_document, validate_system
+    from orchestrator.cosim.ssp import read_document, validate_system
 
     doc = read_document(args.file)
     problems = validate_system(doc.system, doc.connectors, doc.binding_types)
@@ -59,8 +59,8 @@ def run(args):
 def vehicle_problems(system, vehicle, label):
     """Vehicle parameters of ``system`` whose value (binding, else the FMU's
     start value) differs from the data set ``vehicle``."""
-    from ..parameters import vehicle_parameters
-    from ..ssp import SspError, model_variables
+    from orchestrator.cosim.ssp import SspError, model_variables
+    from orchestrator.shimmy.parameters import vehicle_parameters
 
     problems = []
     for c in system.components:

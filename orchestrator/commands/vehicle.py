@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from . import CliError, add_json_option, add_vehicle_option, print_json
+from orchestrator.commands import CliError, add_json_option, add_vehicle_option, print_json
 
 
 def register(subparsers):
@@ -40,8 +40,7 @@ def register(subparsers):
 
 
 def run_dump(args):
-    from fmus.suspension.vehicle import (atomic_write_text, default_vehicle_path,
-                                         load_vehicle)
+    from fmus.suspension.vehicle import atomic_write_text, default_vehicle_path, load_vehicle
 
     if os.path.isdir(args.file):
         raise CliError(f"{args.file!r} is a directory: give a file name such as my_car.toml")

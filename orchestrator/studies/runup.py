@@ -90,7 +90,7 @@ to lower speed.
 :func:`iso_d_case`: constant 120 km/h, ISO 8608 class D random road, no
 steering input (the paper's numerical case), steering-wheel rotational
 acceleration at 160 Hz, its spectrum (as above) and its 13-18 Hz band RMS
-(:func:`orchestrator.commands.run.band_metrics`, the main job's metric).
+(:func:`orchestrator.shimmy.signals.band_metrics`, the main job's metric).
 :func:`compare_spectra` runs it for two vehicle data sets (before/after an
 optimization) and draws both spectra (Figure 10).
 """
@@ -290,7 +290,7 @@ def effective_unbalance(added_g, residual_g=DEFAULT_RESIDUAL_G):
 
 
 def _tire_params(vehicle):
-    from ..parameters import component_parameters
+    from orchestrator.shimmy.parameters import component_parameters
 
     p = component_parameters("Tire", vehicle)
     return float(p["tire.rolling_radius_m"]), float(p["unbalance.radius_m"])
@@ -335,8 +335,9 @@ def runup_case(args):
     ``peak_frequency_hz``, ``peak_amplitude``, ``spectrum_peak_hz``,
     ``band_rms_rad_s2``, ``k_scale`` (softening), ``complete``,
     ``failure``, ``wall_s``."""
-    from ..master import DEFAULT_ALGORITHM, DEFAULT_EXTRAPOLATION, Master
-    from ..system import Experiment, case_parameters, shimmy_system
+    from orchestrator.cosim.master import DEFAULT_ALGORITHM, DEFAULT_EXTRAPOLATION, Master
+    from orchestrator.cosim.system import Experiment
+    from orchestrator.shimmy.system import case_parameters, shimmy_system
 
     a = dict(args)
     accel = a["acceleration"]
@@ -383,7 +384,7 @@ def analyse(t, accel, speed_mps, x_wheel=None, r_roll=0.313, t_min=None, v_range
     """Resample to 160 Hz, track the wheel order, find the peak, spectrum
     peak and band RMS of one record (the co-simulation's or a measured
     one).  See :func:`runup_case` for the keys."""
-    from ..commands.run import band_metrics
+    from orchestrator.shimmy.signals import band_metrics
 
     cols = [np.asarray(accel, float), np.asarray(speed_mps, float)]
     if x_wheel is not None:
@@ -417,7 +418,7 @@ def analyse(t, accel, speed_mps, x_wheel=None, r_roll=0.313, t_min=None, v_range
 def linear_order_response(vehicle=None, unbalance_g=40.0, speeds_kmh=None,
                           residual_g=0.0, outputs=(ACCEL, X_WHEEL)):
     """Quasi-stationary wheel-order amplitude of ``outputs`` against speed:
-    the linear (monolithic, :func:`orchestrator.monolithic.linear_system`)
+    the linear (monolithic, :func:`orchestrator.analysis.monolithic.linear_system`)
     frequency response at the wheel-order frequency, times the rotating
     force of the left-wheel static unbalance ``m_eff r_u Omega^2``::
 
@@ -428,9 +429,9 @@ def linear_order_response(vehicle=None, unbalance_g=40.0, speeds_kmh=None,
     and ``"speeds_kmh"``."""
     import control
 
-    from ..monolithic import label, linear_system
-    from ..system import case_parameters
-    from ..transfer import frequency_response
+    from orchestrator.analysis.monolithic import label, linear_system
+    from orchestrator.analysis.transfer import frequency_response
+    from orchestrator.shimmy.system import case_parameters
 
     speeds = np.asarray(np.arange(V_START_KMH, V_END_KMH + 1e-9, 2.5) if speeds_kmh is None
                         else speeds_kmh, float)
@@ -487,10 +488,8 @@ def equivalent_stiffness(vehicle, unbalance_g, coeff, residual_g=DEFAULT_RESIDUA
 
 # -------------------------------------------------------------- the study
 def _run_tasks(func, args_list, scheduler=None, progress=False):
-    try:
-        from ..distributed import run_tasks
-    except ImportError:
-        return [func(a) for a in args_list], "loop"
+    from orchestrator.cosim.distributed import run_tasks
+
     return run_tasks(func, args_list, scheduler=scheduler, progress=progress,
                      label="run-up cases"), ("serial" if scheduler == "serial" else
                                             (scheduler or "local cluster"))
@@ -501,8 +500,7 @@ def runup_study(fmu_paths, vehicle=None, masses_g=DEFAULT_MASSES_G,
                 residual_g=DEFAULT_RESIDUAL_G, softening=None, scheduler=None,
                 progress=False, out_dir=None, plots=True, vehicle_name=None, **case_kw):
     """The unbalance-mass sweep: one :func:`runup_case` per mass, as
-    independent tasks (:func:`orchestrator.distributed.run_tasks`; a plain
-    loop if that module is missing).  Writes the PNGs into ``out_dir``.
+    independent tasks (:func:`orchestrator.cosim.distributed.run_tasks`).  Writes the PNGs into ``out_dir``.
     Returns ``{"cases": [...], "settings": {...}, "files": {...}}``."""
     masses = [float(m) for m in masses_g]
     if not masses or any(not (math.isfinite(m) and m >= 0) for m in masses):
@@ -553,13 +551,14 @@ def iso_d_case(vehicle=None, fmu_paths=None, speed_kmh=120.0, duration_s=NFFT / 
     ``duration_s`` (default 51.2 s = 8192 samples at 160 Hz, so the
     spectrum has exactly its 0.01953 Hz resolution without padding) are
     analysed.  Returns ``f_hz``, ``amplitude`` (spectrum, rad/s2),
-    ``band_rms_rad_s2`` (13-18 Hz, :func:`~orchestrator.commands.run.band_metrics`),
+    ``band_rms_rad_s2`` (13-18 Hz, :func:`~orchestrator.shimmy.signals.band_metrics`),
     ``amplitude_15hz`` (spectrum averaged over 14.5-15.5 Hz),
     ``dominant_frequency_hz``, ``t160``, ``accel160``, ``complete``."""
-    from ..commands.run import band_metrics
-    from ..fmu_cache import ensure_fmus
-    from ..master import Master
-    from ..system import Experiment, case_parameters, shimmy_system
+    from orchestrator.cosim.fmu_cache import ensure_fmus
+    from orchestrator.cosim.master import Master
+    from orchestrator.cosim.system import Experiment
+    from orchestrator.shimmy.signals import band_metrics
+    from orchestrator.shimmy.system import case_parameters, shimmy_system
 
     paths = fmu_paths or ensure_fmus()
     h = float(step)
@@ -626,7 +625,7 @@ def time_png(cases, path, title=""):
     panel per mass, the vehicle speed on the right axis)."""
     from matplotlib.figure import Figure
 
-    from ..plots import save_figure
+    from orchestrator.report.plots import save_figure
 
     fig = Figure(figsize=(11, 1.9 * len(cases) + 1.0))
     axes = fig.subplots(len(cases), 1, sharex=True, squeeze=False)[:, 0]
@@ -655,7 +654,7 @@ def campbell_png(cases, path, title="", fmax=40.0):
     from matplotlib.colors import LogNorm
     from matplotlib.figure import Figure
 
-    from ..plots import save_figure
+    from orchestrator.report.plots import save_figure
 
     n = len(cases)
     ncol = min(n, 3)
@@ -696,7 +695,7 @@ def tracking_png(cases, path, title=""):
     """Figure 5: wheel-order amplitude against speed, one curve per mass."""
     from matplotlib.figure import Figure
 
-    from ..plots import save_figure
+    from orchestrator.report.plots import save_figure
 
     fig = Figure(figsize=(9, 5.5))
     ax = fig.add_subplot(1, 1, 1)
@@ -727,7 +726,7 @@ def spectrum_png(cases, path, title="", fmax=40.0):
     """Whole-run amplitude spectra (8192-point FFT at 160 Hz) per mass."""
     from matplotlib.figure import Figure
 
-    from ..plots import save_figure
+    from orchestrator.report.plots import save_figure
 
     fig = Figure(figsize=(10, 5))
     ax = fig.add_subplot(1, 1, 1)
@@ -753,7 +752,7 @@ def comparison_png(before, after, path, labels=("before", "after"), fmax=40.0):
     """Figure 10: spectra of the 120 km/h ISO D case before and after."""
     from matplotlib.figure import Figure
 
-    from ..plots import save_figure
+    from orchestrator.report.plots import save_figure
 
     fig = Figure(figsize=(10, 5))
     ax = fig.add_subplot(1, 1, 1)

@@ -26,7 +26,7 @@ The expected 13-18 Hz band RMS [rad/s^2] of the steering-wheel rotational
 acceleration in the paper's numerical case -- constant 120 km/h, ISO 8608
 class D random road (coherent tracks, the Road FMU's model), 40 g static
 unbalance on the left wheel -- computed in the frequency domain from the
-interconnected LTI system of :func:`orchestrator.monolithic.linear_system`
+interconnected LTI system of :func:`orchestrator.analysis.monolithic.linear_system`
 (the same component physics as the FMUs)::
 
     y^2 = int_13^18 S_road(f) df + |Y_unb|^2 / 2
@@ -54,9 +54,9 @@ reported.
 Response (``cosim``)
 --------------------
 The band RMS of the co-simulated steering-wheel acceleration
-(``orchestrator.commands.run.band_metrics``: Welch, 2 s Hann segments,
+(``orchestrator.shimmy.signals.band_metrics``: Welch, 2 s Hann segments,
 rectangle rule over the 0.5 Hz bins 13.0 ... 18.0 Hz) of the same case with
-the FMUs (:class:`orchestrator.master.Master`, Gauss-Seidel, 1 ms), road
+the FMUs (:class:`orchestrator.cosim.master.Master`, Gauss-Seidel, 1 ms), road
 seed 1 for every run.
 
 Agreement (:func:`agreement`): the transfer response against a
@@ -70,7 +70,7 @@ realization error is common to all designs).
 
 Analysis
 --------
-:func:`orchestrator.taguchi.analyze` on the L27 array with the
+:func:`orchestrator.analysis.taguchi.analyze` on the L27 array with the
 smaller-the-better S/N (Eq. 16) of the response, pooling the smallest SS
 until the error has degrees of freedom, then every factor with F < 4.
 Optimum: every factor at its level of largest mean S/N (the paper's Eq. 17
@@ -88,8 +88,7 @@ left unbalance, same road seed), through the run-up study's
 resolution): reduction of the steering-wheel acceleration at 15 Hz (RMS of
 the amplitude spectrum over 14.5-15.5 Hz) and of the 13-18 Hz band RMS,
 ``1 - after / before``; the paper's target is >= 10 %.  The two runs are
-tasks of ``run_tasks`` like the 27 runs.  Without the run-up module a
-co-simulation here is used (15 Hz = the 0.5 Hz Welch bin).
+tasks of ``run_tasks`` like the 27 runs.
 
 Modes and mode split
 --------------------
@@ -307,9 +306,8 @@ def check_design(vehicle, speed_kmh=120.0):
     rolling linear system at ``speed_kmh``.  Returns the largest real part
     of the rolling system's eigenvalues [1/s]."""
     from fmus.suspension.mcpherson import build_suspension
-
-    from ..monolithic import linear_system
-    from ..system import case_parameters
+    from orchestrator.analysis.monolithic import linear_system
+    from orchestrator.shimmy.system import case_parameters
 
     name = vehicle.get("vehicle", {}).get("name", "?")
     try:
@@ -344,11 +342,10 @@ def spectral_response(vehicle=None, case=None, band=BAND_HZ, n_f=401, with_psd=F
     """
     from fmus.road.road import class_psd, coherence_model
     from fmus.tire import tire as tire_physics
-
-    from ..monolithic import label, linear_system
-    from ..parameters import component_parameters
-    from ..system import case_parameters
-    from ..transfer import frequency_response
+    from orchestrator.analysis.monolithic import label, linear_system
+    from orchestrator.analysis.transfer import frequency_response
+    from orchestrator.shimmy.parameters import component_parameters
+    from orchestrator.shimmy.system import case_parameters
 
     vehicle = default_vehicle() if vehicle is None else vehicle
     c = _case(case)
@@ -411,33 +408,29 @@ def spectral_response(vehicle=None, case=None, band=BAND_HZ, n_f=401, with_psd=F
 
 
 def _fmu_paths(fmu_dir=None):
-    from pathlib import Path
+    from orchestrator.cosim.fmu_cache import FmuDirError, fmu_paths
 
-    if fmu_dir:
-        d = Path(fmu_dir)
-        paths = {m: d / f"{m}.fmu" for m in ("Suspension", "Tire", "Road", "Steering")}
-        missing = [str(p) for p in paths.values() if not p.exists()]
-        if missing:
-            raise TaguchiStudyError(f"fmu dir {fmu_dir}: missing {', '.join(missing)}")
-        return {k: str(v) for k, v in paths.items()}
-    from ..fmu_cache import ensure_fmus
-    return {k: str(v) for k, v in ensure_fmus().items()}
+    try:
+        return {k: str(v) for k, v in fmu_paths(fmu_dir).items()}
+    except FmuDirError as exc:
+        raise TaguchiStudyError(str(exc)) from None
 
 
 def _time_domain(vehicle, case, stop_time, step, engine, fmu_paths=None):
     """(t, steering-wheel acceleration) of the case, by co-simulation
     (``engine="cosim"``) or monolithic LTI simulation."""
-    from ..system import Experiment, case_parameters
+    from orchestrator.cosim.system import Experiment
+    from orchestrator.shimmy.system import case_parameters
 
     c = _case(case)
     cp = case_parameters(c["speed_kmh"], c["road_class"], c["unbalance_g"], c["seed"],
                          c["unbalance_side"])
     if engine == "monolithic":
-        from ..monolithic import simulate
+        from orchestrator.analysis.monolithic import simulate
         t, y = simulate(vehicle, cp, stop_time=stop_time, step=step, outputs=[ACCEL])
         return t, y[ACCEL]
-    from ..master import Master
-    from ..system import shimmy_system
+    from orchestrator.cosim.master import Master
+    from orchestrator.shimmy.system import shimmy_system
 
     paths = fmu_paths or _fmu_paths()
     system = shimmy_system(paths, vehicle, cp, Experiment(0.0, stop_time, step))
@@ -450,7 +443,7 @@ def _time_domain(vehicle, case, stop_time, step, engine, fmu_paths=None):
 
 
 def _spectrum_metrics(t, a, band=BAND_HZ):
-    from ..commands.run import band_metrics
+    from orchestrator.shimmy.signals import band_metrics
 
     m = band_metrics(t, a, band=band)
     f, P = m["psd"]
@@ -496,10 +489,8 @@ def taguchi_run(args):
 
 
 def _run_all(args_list, scheduler, progress, label="taguchi runs"):
-    try:
-        from ..distributed import run_tasks
-    except ImportError:  # the distribution module is not there: a plain loop
-        return [taguchi_run(a) for a in args_list]
+    from orchestrator.cosim.distributed import run_tasks
+
     return run_tasks(taguchi_run, [(a,) for a in args_list], scheduler=scheduler,
                      progress=progress, label=label)
 
@@ -522,7 +513,7 @@ def agreement(vehicle=None, runs=(0, 13, 26), case=None, engine="monolithic",
     "spearman", "engine"}`` (``ratio = time_domain / transfer``,
     ``ratio_spread = max / min`` of the ratios).
     """
-    from ..taguchi import l27
+    from orchestrator.analysis.taguchi import l27
 
     vehicle = default_vehicle() if vehicle is None else vehicle
     X = l27()
@@ -617,37 +608,23 @@ def compare_modes(before, after, fmax=60.0):
 # ------------------------------------------------------------ confirmation
 def confirm_task(args):
     """One confirmation case (pure, picklable; for ``run_tasks``): the
-    run-up study's :func:`orchestrator.studies.runup.iso_d_case` when it
-    exists, else a co-simulation here.  ``args``: ``vehicle``, ``case``,
+    run-up study's :func:`orchestrator.studies.runup.iso_d_case`.  ``args``: ``vehicle``, ``case``,
     ``duration_s``, ``settle_s``, ``step``, ``fmu_paths``.  Returns the
     spectrum (``f_hz``, ``amplitude`` [rad/s^2]), ``band_rms_rad_s2``,
     ``amplitude_15hz``, ``dominant_frequency_hz``, ``method``."""
+    from orchestrator.studies.runup import iso_d_case
+
     c = _case(args.get("case"))
-    try:
-        from .runup import iso_d_case
-    except ImportError:
-        iso_d_case = None
-    if iso_d_case is not None:
-        out = iso_d_case(args["vehicle"], fmu_paths=args.get("fmu_paths"),
-                         speed_kmh=c["speed_kmh"], duration_s=args["duration_s"],
-                         settle_s=args["settle_s"], unbalance_g=c["unbalance_g"],
-                         seed=c["seed"], step=args["step"], road_class=c["road_class"])
-        if not out.get("complete", True):
-            raise TaguchiStudyError(f"confirmation co-simulation failed: {out.get('failure')}")
-        out = {k: v for k, v in out.items() if k not in ("t160", "accel160")}
-        out["method"] = "orchestrator.studies.runup.iso_d_case (co-simulation, spectrum " \
-                        "at 160 Hz, 15 Hz = RMS of the amplitude spectrum over 14.5-15.5 Hz)"
-        return out
-    # Fallback: own co-simulation, Welch amplitude per 0.5 Hz bin.
-    t, a = _time_domain(args["vehicle"], c, args["settle_s"] + args["duration_s"],
-                        args["step"], "cosim", args.get("fmu_paths"))
-    keep = t >= args["settle_s"] - 1e-9
-    m = _spectrum_metrics(t[keep], a[keep])
-    df = float(m["f_hz"][1] - m["f_hz"][0])
-    return {"f_hz": m["f_hz"], "amplitude": np.sqrt(m["psd"] * df),
-            "band_rms_rad_s2": m["response"], "amplitude_15hz": m["amplitude_15hz"],
-            "dominant_frequency_hz": m["dominant_frequency_hz"],
-            "method": "co-simulation (taguchi_study), 15 Hz = Welch 0.5 Hz bin"}
+    out = iso_d_case(args["vehicle"], fmu_paths=args.get("fmu_paths"),
+                     speed_kmh=c["speed_kmh"], duration_s=args["duration_s"],
+                     settle_s=args["settle_s"], unbalance_g=c["unbalance_g"],
+                     seed=c["seed"], step=args["step"], road_class=c["road_class"])
+    if not out.get("complete", True):
+        raise TaguchiStudyError(f"confirmation co-simulation failed: {out.get('failure')}")
+    out = {k: v for k, v in out.items() if k not in ("t160", "accel160")}
+    out["method"] = "orchestrator.studies.runup.iso_d_case (co-simulation, spectrum " \
+                    "at 160 Hz, 15 Hz = RMS of the amplitude spectrum over 14.5-15.5 Hz)"
+    return out
 
 
 def confirmation(before, after, case=None, duration_s=51.2, settle_s=1.0, step=1e-3,
@@ -659,12 +636,10 @@ def confirmation(before, after, case=None, duration_s=51.2, settle_s=1.0, step=1
     c = _case(case)
     args = [{"vehicle": v, "case": c, "duration_s": duration_s, "settle_s": settle_s,
              "step": step, "fmu_paths": fmu_paths} for v in (before, after)]
-    try:
-        from ..distributed import run_tasks
-        b, a = run_tasks(confirm_task, [(x,) for x in args], scheduler=scheduler,
-                         progress=progress, label="confirmation runs")
-    except ImportError:
-        b, a = (confirm_task(x) for x in args)
+    from orchestrator.cosim.distributed import run_tasks
+
+    b, a = run_tasks(confirm_task, [(x,) for x in args], scheduler=scheduler,
+                     progress=progress, label="confirmation runs")
     keys = ("band_rms_rad_s2", "amplitude_15hz", "dominant_frequency_hz")
     return {"method": b["method"], "duration_s": duration_s, "settle_s": settle_s,
             "step_s": step, "case": c,
@@ -683,7 +658,7 @@ def run_study(vehicle=None, response="transfer", scheduler="serial", progress=Fa
 
     Returns a JSON-able report dict (see ``shimmy taguchi --help``).
     """
-    from ..taguchi import analyze, l27, sn_ratio
+    from orchestrator.analysis.taguchi import analyze, l27, sn_ratio
 
     vehicle = default_vehicle() if vehicle is None else vehicle
     c = _case(case)
@@ -804,7 +779,7 @@ def effects_png(report, path):
     factors highlighted) and, if present, the confirmation spectra."""
     from matplotlib.figure import Figure
 
-    from ..plots import save_figure
+    from orchestrator.report.plots import save_figure
 
     spectra = report.get("_spectra")
     fig = Figure(figsize=(13, 7.5 if spectra is not None else 4.5))

@@ -1,7 +1,7 @@
 """Transfer paths from a wheel longitudinal force to the steering torque
 (issue 6, section 4), with python-control.
 
-The assembled LTI system is :func:`orchestrator.monolithic.linear_system`
+The assembled LTI system is :func:`orchestrator.analysis.monolithic.linear_system`
 at one speed (python-control ``interconnect`` of the rolling suspension,
 both linearized tires and the steering column).  The excitation is the
 external longitudinal force ``Fx_ext`` of the tire FMUs, which acts at the
@@ -90,7 +90,7 @@ PATH_OUTPUTS = {
     "suspension.F_rack": ("N/N", "force of the steering gear on the rack, +y"),
 }
 
-#: Model outputs requested from :func:`orchestrator.monolithic.linear_system`.
+#: Model outputs requested from :func:`orchestrator.analysis.monolithic.linear_system`.
 _MODEL_OUTPUTS = [n for n in PATH_OUTPUTS if n.split(".")[0] in ("steering", "suspension")
                   and "[" not in n]
 _SUS_INPUT_SOURCES = ([f"tire_{s}.{f}" for s in ("left", "right")
@@ -201,8 +201,7 @@ def _steering_params(vehicle, case):
     from fmus.steering import steering as steering_physics
     from fmus.steering.fmu import PARAMETER_FIELDS
     from fmus.suspension.fmu import GEAR_FIELDS
-
-    from .parameters import component_parameters
+    from orchestrator.shimmy.parameters import component_parameters
 
     sp = component_parameters("Steering", vehicle, case.get("steering", {}))
     gp = component_parameters("Suspension", vehicle, case.get("suspension", {}))
@@ -258,9 +257,8 @@ def transfer_paths(vehicle=None, speed_kmh=120.0, f_hz=None, case=None, method="
     from fmus.steering.steering import frequency_response as steering_fr
     from fmus.suspension.mcpherson import build_suspension
     from fmus.suspension.statespace import output_names
-
-    from .monolithic import label, linear_system
-    from .system import case_parameters
+    from orchestrator.analysis.monolithic import label, linear_system
+    from orchestrator.shimmy.system import case_parameters
 
     if f_hz is None:
         f_hz = np.linspace(*DEFAULT_FREQUENCIES)
@@ -336,7 +334,7 @@ def _check_state_order(C_model, sus_ss, sus_outputs):
               and np.allclose(C_model[i, ns:], 0.0, atol=1e-12 * np.abs(row).max()))
         if not ok:
             raise RuntimeError("linear_system no longer stacks the suspension states first; "
-                               "orchestrator.transfer needs updating")
+                               "orchestrator.analysis.transfer needs updating")
 
 
 def peak_table(result):
@@ -367,7 +365,7 @@ def bode_png(result, path, vehicle_name=None):
     right tie-rod contributions (dashed, dotted); returns the path."""
     from matplotlib.figure import Figure
 
-    from .plots import save_figure
+    from orchestrator.report.plots import save_figure
 
     f = result["f_hz"]
     fig = Figure(figsize=(11, 7.5))
@@ -414,7 +412,7 @@ def paths_png(result, path, vehicle_name=None):
     each normalised to its own maximum (units differ); returns the path."""
     from matplotlib.figure import Figure
 
-    from .plots import save_figure
+    from orchestrator.report.plots import save_figure
 
     f = result["f_hz"]
     fig = Figure(figsize=(11, 7.5))

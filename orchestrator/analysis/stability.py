@@ -1,7 +1,7 @@
 """Stability map: eigenvalues of the assembled linear shimmy system against
 speed (issue 6, section 5).
 
-At each speed the system is :func:`orchestrator.monolithic.linear_system`
+At each speed the system is :func:`orchestrator.analysis.monolithic.linear_system`
 (rolling suspension + two linearized tires + steering column, hands-off by
 default).  Its eigenvalues ``s`` give per mode the natural frequency
 ``|s| / 2 pi``, damped frequency ``Im(s) / 2 pi`` and damping ratio
@@ -98,9 +98,8 @@ def eigen_analysis(vehicle=None, speed_kmh=120.0, case=None, _ctx=None):
         ``vectors`` (n_states, n_modes) the right eigenvectors of the modes.
     """
     from fmus.suspension.modal import label_mode
-
-    from .monolithic import label, linear_system
-    from .system import case_parameters
+    from orchestrator.analysis.monolithic import label, linear_system
+    from orchestrator.shimmy.system import case_parameters
 
     v = _check_speeds([speed_kmh])[0]
     ctx = _Context(vehicle) if _ctx is None else _ctx
@@ -158,7 +157,7 @@ def _check_layout(sys, ctx, ns, steer, label):
           and np.allclose(np.delete(C[j], steer), 0.0, atol=1e-9 * np.abs(C[j]).max()))
     if not ok:
         raise RuntimeError("linear_system no longer stacks suspension states first and "
-                           "steering states last; orchestrator.stability needs updating")
+                           "steering states last; orchestrator.analysis.stability needs updating")
 
 
 def _realify(x):
@@ -232,7 +231,7 @@ def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None, schedu
     scheduler : "serial", None, str or distributed.Client
         ``"serial"`` (default): the speeds one after the other, sharing the
         speed-independent model; otherwise one :func:`eigen_analysis` task
-        per speed on dask (:func:`orchestrator.distributed.run_tasks`: None
+        per speed on dask (:func:`orchestrator.cosim.distributed.run_tasks`: None
         a local cluster, an address or a Client an existing one).  Same
         result either way.
     progress : bool
@@ -255,7 +254,7 @@ def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None, schedu
         (None if the system is stable everywhere on the grid, NaN if unstable
         at the highest speed).
     """
-    from .system import case_parameters
+    from orchestrator.shimmy.system import case_parameters
 
     speeds = _check_speeds(speeds_kmh)
     ctx = _Context(vehicle)
@@ -263,7 +262,7 @@ def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None, schedu
     if isinstance(scheduler, str) and scheduler == "serial":
         analyses = [eigen_analysis(vehicle, v, c, _ctx=ctx) for v, c in zip(speeds, cases)]
     else:
-        from .distributed import run_tasks
+        from orchestrator.cosim.distributed import run_tasks
 
         analyses = run_tasks(eigen_analysis, [(vehicle, float(v), c) for v, c in
                                               zip(speeds, cases)],
@@ -358,9 +357,8 @@ def _refine_onset(vehicle, case, ctx, v0, v1, vec0, xtol_kmh=0.01):
     from scipy.optimize import brentq
 
     from fmus.suspension.modal import mac
-
-    from .monolithic import linear_system
-    from .system import case_parameters
+    from orchestrator.analysis.monolithic import linear_system
+    from orchestrator.shimmy.system import case_parameters
 
     ref = {"vec": vec0}
 
@@ -396,7 +394,7 @@ def stability_png(result, path, fmax_hz=60.0, vehicle_name=None):
     ``fmax_hz``; unstable ones highlighted); returns the path."""
     from matplotlib.figure import Figure
 
-    from .plots import save_figure
+    from orchestrator.report.plots import save_figure
 
     v = result["speeds_kmh"]
     fig = Figure(figsize=(13, 8))

@@ -19,7 +19,7 @@ A section can also be a plain dict ``{"title": ..., "blocks": [...]}``.
 
 Example (a study command writing its own report)::
 
-    from orchestrator.report import Image, Section, Table, html_document, write_html
+    from orchestrator.report.html import Image, Section, Table, html_document, write_html
 
     rows = [[c["unbalance_g"], c["peak_speed_kmh"], c["peak_frequency_hz"]] for c in cases]
     sec = Section("Run-up", [Table(["unbalance [g]", "peak speed [km/h]", "f [Hz]"], rows),
@@ -345,6 +345,6 @@ def html_document(title, sections, subtitle="", meta=None, toc=True, footer=None
 def write_html(path, text):
     """Write ``text`` to ``path`` atomically (UTF-8); create the folder.
     Returns the path."""
-    from .files import atomic_write_text
+    from orchestrator.cosim.files import atomic_write_text
 
     return atomic_write_text(path, text)

@@ -45,7 +45,7 @@ from pathlib import Path
 from urllib.parse import quote, unquote, urlparse
 from xml.etree import ElementTree as ET
 
-from .system import Component, Connection, Experiment, System
+from orchestrator.cosim.system import Component, Connection, Experiment, System
 
 __all__ = ["SspError", "Variable", "SspDocument", "NS", "write_ssd", "write_ssp",
            "read_system", "read_document", "validate_system", "validate_file",
@@ -406,7 +406,7 @@ def _extract_ssp(path, extract_dir):
     except OSError as exc:
         raise SspError(f"{path}: {exc.strerror or exc}") from None
     if extract_dir is None:
-        from .fmu_cache import cache_root
+        from orchestrator.cosim.fmu_cache import cache_root
         extract_dir = cache_root() / "ssp"
     target = Path(extract_dir) / digest
     if (target / SSD_NAME).is_file():

@@ -1,18 +1,18 @@
 """The sections of ``shimmy report`` (issue 3, section 5), one builder per
 analysis.  Each ``*_section(vehicle, ...)`` computes and returns a
-:class:`orchestrator.report.Section`; the ``*_blocks(result, ...)``
+:class:`orchestrator.report.html.Section`; the ``*_blocks(result, ...)``
 functions only render an existing result, so a study command can write
 its own self-contained report from the result it already has::
 
-    from orchestrator.report import Section, html_document, write_html
-    from orchestrator.report_sections import runup_blocks
+    from orchestrator.report.html import Section, html_document, write_html
+    from orchestrator.report.sections import runup_blocks
 
     res = runup.runup_study(paths, vehicle, out_dir=args.out, ...)
     write_html(os.path.join(args.out, "runup.html"),
                html_document("Run-up", [Section("Run-up", runup_blocks(res))]))
 
 PNG plots are written into a scratch folder ``png_dir`` by the existing
-plot functions and embedded by :mod:`orchestrator.report`; nothing else is
+plot functions and embedded by :mod:`orchestrator.report.html`; nothing else is
 left on disk.  ``quick=True`` selects coarse settings (tests, a first
 look); the report says so.
 """
@@ -25,7 +25,15 @@ import re
 
 import numpy as np
 
-from .report import Image, Note, Paragraph, Preformatted, Section, Table, format_value
+from orchestrator.report.html import (
+    Image,
+    Note,
+    Paragraph,
+    Preformatted,
+    Section,
+    Table,
+    format_value,
+)
 
 __all__ = ["QUICK", "FULL", "vehicle_section", "kc_section", "kc_blocks", "modes_section",
            "transfer_section", "transfer_blocks", "stability_section", "stability_blocks",
@@ -171,8 +179,8 @@ def kc_blocks(result, pngs=(), fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
 
 # ------------------------------------------------------------------- modes
 def modes_section(vehicle, png_dir, quick=False, condition="standing"):
-    from .commands.modes import compute
-    from .plots import mode_shape_png
+    from orchestrator.analysis.modes import compute
+    from orchestrator.report.plots import mode_shape_png
 
     s = QUICK if quick else FULL
     sus, res = compute(vehicle, condition)
@@ -203,7 +211,7 @@ def modes_section(vehicle, png_dir, quick=False, condition="standing"):
 
 # --------------------------------------------------------- transfer paths
 def transfer_section(vehicle, png_dir, quick=False):
-    from . import transfer
+    from orchestrator.analysis import transfer
 
     s = QUICK if quick else FULL
     f = np.linspace(1.0, 50.0, s["transfer_points"])
@@ -241,7 +249,7 @@ def transfer_blocks(res, pngs=()):
 
 # --------------------------------------------------------------- stability
 def stability_section(vehicle, png_dir, quick=False, scheduler="serial", progress=False):
-    from . import stability
+    from orchestrator.analysis import stability
 
     s = QUICK if quick else FULL
     res = stability.stability_map(vehicle, s["stability_speeds_kmh"], scheduler=scheduler,
@@ -315,7 +323,7 @@ def runup_section(vehicle, png_dir, quick=False, scheduler="serial", progress=Fa
     if study is None:
         raise StudyUnavailable("orchestrator.studies.runup has no runup_study()")
     if fmu_paths is None:
-        from .fmu_cache import ensure_fmus
+        from orchestrator.cosim.fmu_cache import ensure_fmus
 
         fmu_paths = ensure_fmus(log=log)
     s = QUICK if quick else FULL

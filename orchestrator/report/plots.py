@@ -104,7 +104,7 @@ def mode_displacements(sus, shape, lines=None):
 
 def save_figure(fig, path, dpi=110):
     """Write ``fig`` as PNG atomically; create the folder if needed."""
-    from .files import atomic_write
+    from orchestrator.cosim.files import atomic_write
 
     FigureCanvasAgg(fig)
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi), ".png")

@@ -43,9 +43,8 @@ from fmus.suspension.mcpherson import build_suspension
 from fmus.suspension.statespace import state_space_matrices
 from fmus.suspension.steering_gear import GearParameters, with_steering_gear
 from fmus.tire import tire as tire_physics
-
-from .parameters import component_parameters
-from .system import case_parameters
+from orchestrator.shimmy.parameters import component_parameters
+from orchestrator.shimmy.system import case_parameters
 
 __all__ = ["MonolithicError", "linear_system", "exogenous_signals", "simulate", "SIDES",
            "label", "unlabel"]

@@ -28,7 +28,39 @@ from pathlib import Path
 
 from fmus.framework.build import FMUS_DIR, SPECS, BuildError, build_all, build_environment
 
-__all__ = ["source_key", "cache_root", "ensure_fmus", "current_environment"]
+__all__ = ["source_key", "cache_root", "ensure_fmus", "current_environment", "fmu_paths",
+           "FmuDirError", "SYSTEM_MODELS"]
+
+#: The models of the shipped system, one FMU file each (``<Model>.fmu``).
+SYSTEM_MODELS = ("Suspension", "Tire", "Road", "Steering")
+
+
+class FmuDirError(ValueError):
+    """A folder given for pre-built FMUs is not one or lacks a model."""
+
+
+def fmu_paths(fmu_dir: str | os.PathLike | None = None, log=None) -> dict[str, Path]:
+    """Model name -> FMU path for the shipped system.
+
+    Parameters
+    ----------
+    fmu_dir : path, optional
+        Folder of pre-built ``<Model>.fmu`` files (``shimmy build-fmus
+        --out DIR``); every model of :data:`SYSTEM_MODELS` must be there.
+        Without it, the FMU cache (:func:`ensure_fmus`, built on first use).
+    log : callable, optional
+        Receives progress messages of a build.
+    """
+    if fmu_dir is None:
+        return ensure_fmus(log=log)
+    d = Path(fmu_dir)
+    if not d.is_dir():
+        raise FmuDirError(f"--fmu-dir {str(fmu_dir)!r} is not a directory")
+    missing = [f"{m}.fmu" for m in SYSTEM_MODELS if not (d / f"{m}.fmu").is_file()]
+    if missing:
+        raise FmuDirError(f"--fmu-dir {str(fmu_dir)!r} has no {', '.join(missing)} "
+                          f"(build them with `shimmy build-fmus --out {fmu_dir}`)")
+    return {m: (d / f"{m}.fmu").resolve() for m in SYSTEM_MODELS}
 
 
 def current_environment() -> dict:

@@ -138,7 +138,7 @@ from pathlib import Path
 import numpy as np
 
 from fmus.framework.variables import ANNOTATION_TOOL
-from .files import atomic_write_text  # noqa: F401 - re-exported for callers
+from orchestrator.cosim.files import atomic_write_text  # noqa: F401 - re-exported for callers
 
 __all__ = ["Master", "MasterError", "Result", "Failure", "simulate", "ALGORITHMS",
            "EXTRAPOLATIONS", "DEFAULT_ALGORITHM", "DEFAULT_EXTRAPOLATION",
@@ -271,7 +271,7 @@ class Result:
         summ = self.summary(extra)
         summ["csv"] = str(csv_path)
         summ_path = out_dir / summary_name
-        from .commands import jsonable
+        from orchestrator.cosim.files import jsonable
         atomic_write_text(summ_path, json.dumps(jsonable(summ), indent=2, allow_nan=False)
                           + "\n")
         return {"csv": str(csv_path), "summary": str(summ_path)}
@@ -912,9 +912,13 @@ class Master:
     # ----------------------------------------------------------- private
     def _instantiate(self, u):
         from fmpy import calloc, free
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
         from fmpy.logging import addLoggerProxy
 
         global _LOGGER

@@ -8,6 +8,7 @@ temporary file is removed and the old file, if any, is untouched.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 
@@ -43,3 +44,16 @@ def atomic_write_text(path, text, encoding="utf-8"):
         with open(tmp, "w", encoding=encoding, newline="") as fh:
             fh.write(text)
     return atomic_write(path, write)
+
+
+def jsonable(x):
+    """Plain JSON types (numpy scalars/arrays -> floats/lists, NaN/inf -> None)."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if hasattr(x, "tolist"):
+        return jsonable(x.tolist())
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    return x

@@ -1,11 +1,6 @@
-"""In-memory description of a co-simulation system (the content of an SSP
-``SystemStructure.ssd``) and the shipped shimmy system.
+"""The shipped shimmy system: its instances, connections and case parameters.
 
-A :class:`System` has components (an FMU file, an instance name, parameter
-values), connections (output -> input) and a default experiment.  The SSP
-module reads and writes it; the master runs it.
-
-The shimmy system: instances ``suspension``, ``tire_left``, ``tire_right``,
+Instances ``suspension``, ``tire_left``, ``tire_right``,
 ``road``, ``steering``::
 
     road ── z, zdot, speed, acceleration ──> tire_left / tire_right
@@ -22,71 +17,9 @@ connections and the tires' ``side`` are all a system needs.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from orchestrator.cosim.system import Component, Connection, Experiment, System
 
-__all__ = ["Component", "Connection", "Experiment", "System", "shimmy_system",
-           "SHIMMY_INSTANCES", "TIRE_SIDE", "case_parameters"]
-
-
-@dataclass
-class Component:
-    """One FMU instance.
-
-    Attributes
-    ----------
-    name : str
-        Instance name (unique in the system).
-    source : str
-        Path of the FMU file (absolute, or relative to the SSP/SSD).
-    parameters : dict
-        Parameter name -> value (float, int, bool or str) bound at
-        initialization.
-    step_ratio : int
-        Multirate: this FMU steps once every ``step_ratio`` base steps.
-    """
-
-    name: str
-    source: str
-    parameters: dict = field(default_factory=dict)
-    step_ratio: int = 1
-
-
-@dataclass(frozen=True)
-class Connection:
-    """``start.start_var`` (an output) drives ``end.end_var`` (an input)."""
-
-    start: str
-    start_var: str
-    end: str
-    end_var: str
-
-    def __str__(self):
-        return f"{self.start}.{self.start_var} -> {self.end}.{self.end_var}"
-
-
-@dataclass
-class Experiment:
-    """Default experiment [s]."""
-
-    start: float = 0.0
-    stop: float = 10.0
-    step: float = 1e-3
-
-
-@dataclass
-class System:
-    """Components, connections and default experiment of a co-simulation."""
-
-    name: str
-    components: list
-    connections: list
-    experiment: Experiment = field(default_factory=Experiment)
-
-    def component(self, name):
-        for c in self.components:
-            if c.name == name:
-                return c
-        raise KeyError(name)
+__all__ = ["SHIMMY_INSTANCES", "TIRE_SIDE", "case_parameters", "shimmy_system"]
 
 
 SHIMMY_INSTANCES = ("suspension", "tire_left", "tire_right", "road", "steering")
@@ -171,8 +104,7 @@ def shimmy_system(fmu_paths, vehicle=None, case=None, experiment=None):
     experiment : Experiment, optional
     """
     from fmus.framework.build import SPECS
-
-    from .parameters import vehicle_parameters
+    from orchestrator.shimmy.parameters import vehicle_parameters
 
     models = {"suspension": "Suspension", "tire_left": "Tire", "tire_right": "Tire",
               "road": "Road", "steering": "Steering"}

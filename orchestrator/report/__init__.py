@@ -1,0 +1,3 @@
+"""Presentation only: the self-contained HTML report, its sections and the
+plots.
+"""

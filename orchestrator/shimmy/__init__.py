@@ -1,0 +1,3 @@
+"""The shipped shimmy system: instances and connections, case and vehicle
+parameters, signal names and the steering-wheel vibration metrics.
+"""
