@@ -35,7 +35,8 @@ def register(subparsers):
 
 def run(args):
     from fmus.suspension.calibrate import calibrate
-    from fmus.suspension.vehicle import atomic_write_text, to_toml
+    from fmus.suspension.vehicle import to_toml
+    from orchestrator.cosim.files import atomic_write_text
 
     if os.path.exists(args.out) and not args.force:
         raise CliError(f"--out {args.out!r} exists: use --force to overwrite it")

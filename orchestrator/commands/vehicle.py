@@ -40,7 +40,8 @@ def register(subparsers):
 
 
 def run_dump(args):
-    from fmus.suspension.vehicle import atomic_write_text, default_vehicle_path, load_vehicle
+    from fmus.suspension.vehicle import default_vehicle_path, load_vehicle
+    from orchestrator.cosim.files import atomic_write_text
 
     if os.path.isdir(args.file):
         raise CliError(f"{args.file!r} is a directory: give a file name such as my_car.toml")
