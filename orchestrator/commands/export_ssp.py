@@ -18,6 +18,7 @@ from orchestrator.commands import (
     print_json,
 )
 from orchestrator.cosim.ssp import SspError
+from orchestrator.shimmy.signals import DEFAULT_STEP
 
 ERRORS = (SspError,)
 
@@ -60,8 +61,8 @@ def add_case_options(p):
                                      "(default 40)")
     p.add_argument("--stop-time", type=_float_type("stop time", 0.0, exclusive=True),
                    default=10.0, metavar="T", help="stop time [s], > 0 (default 10)")
-    p.add_argument("--step", type=_float_type("step", 0.0, exclusive=True), default=1e-3,
-                   metavar="H", help="communication step [s], > 0 (default 0.001)")
+    p.add_argument("--step", type=_float_type("step", 0.0, exclusive=True), default=DEFAULT_STEP,
+                   metavar="H", help=f"communication step [s], > 0 (default {DEFAULT_STEP:g})")
 
 
 def register(subparsers):

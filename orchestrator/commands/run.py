@@ -8,6 +8,7 @@ import math
 import os
 import sys
 
+from fmus.road.road import ROAD_CLASSES
 from orchestrator.analysis.monolithic import MonolithicError
 from orchestrator.commands import (
     CliError,
@@ -25,12 +26,11 @@ from orchestrator.cosim.master import (
     EXTRAPOLATIONS,
     MasterError,
 )
-from orchestrator.shimmy.signals import ACCEL, BAND_HZ, TORQUE, band_metrics
+from orchestrator.shimmy.signals import ACCEL, BAND_HZ, DEFAULT_STEP, TORQUE, band_metrics
 
 ERRORS = (MasterError, MonolithicError)
 
 DEFAULT_OUT = os.path.join("out", "run")
-ROAD_CLASSES = ("A", "B", "C", "D", "E", "F", "G", "H", "none")
 
 #: Recorded outputs of the shipped system (the monolithic model has all of them).
 _STEERING = ("steering_torque", "column_torque", "steering_wheel_angle", "steering_wheel_rate",
@@ -81,7 +81,7 @@ def register(subparsers):
                    help="simulated time [s] (default 10; with --system: its default "
                         "experiment)")
     p.add_argument("--step", type=number("step", 0.0, True, 1.0), default=None,
-                   help="communication step [s] (default 0.001; with --system: its "
+                   help=f"communication step [s] (default {DEFAULT_STEP:g}; with --system: its "
                         "default experiment)")
     p.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM,
                    help=f"master algorithm (default {DEFAULT_ALGORITHM})")
@@ -205,7 +205,7 @@ def run(args):
             outputs, case = None, None
             title = f"{system.name} ({os.path.basename(args.system)})"
         else:
-            args.step = 1e-3 if args.step is None else args.step
+            args.step = DEFAULT_STEP if args.step is None else args.step
             args.stop_time = 10.0 if args.stop_time is None else args.stop_time
             case = case_parameters(args.speed_kmh, args.road_class, args.unbalance_g, args.seed)
             paths = None if args.monolithic else fmu_paths_arg(args)

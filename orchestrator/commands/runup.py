@@ -18,6 +18,7 @@ from orchestrator.commands import (
     number,
     print_json,
 )
+from orchestrator.shimmy.signals import DEFAULT_STEP
 from orchestrator.studies.runup import (
     DEFAULT_ACCELERATION,
     DEFAULT_MASSES_G,
@@ -72,8 +73,8 @@ def register(subparsers):
                    help="ramp end speed [km/h] (default 140)")
     p.add_argument("--settle", type=number("time", 0.0), default=2.0,
                    help="time at the start speed before the ramp [s] (default 2)")
-    p.add_argument("--step", type=number("step", 0.0, True, 0.01), default=1e-3,
-                   help="communication step [s] (default 0.001)")
+    p.add_argument("--step", type=number("step", 0.0, True, 0.01), default=DEFAULT_STEP,
+                   help=f"communication step [s] (default {DEFAULT_STEP:g})")
     p.add_argument("--softening", type=number("softening", 0.0), default=None,
                    metavar="COEFF",
                    help="opt-in amplitude-dependent G-bush fore-aft stiffness k_eff = k0 / "
@@ -106,7 +107,7 @@ def run(args):
     import json
 
     from orchestrator.cosim.files import jsonable
-    from orchestrator.cosim.master import atomic_write_text
+    from orchestrator.cosim.files import atomic_write_text
     from orchestrator.studies.runup import runup_study
 
     if args.v_end <= args.v_start:

@@ -87,7 +87,7 @@ def register(subparsers):
 
 def run(args):
     from orchestrator.cosim.files import jsonable
-    from orchestrator.cosim.master import atomic_write_text
+    from orchestrator.cosim.files import atomic_write_text
     from orchestrator.studies.taguchi_study import effects_png, run_study
 
     if args.confirm_time < 2.0 and not args.no_confirm:

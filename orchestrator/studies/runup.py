@@ -104,6 +104,8 @@ from fractions import Fraction
 
 import numpy as np
 
+from orchestrator.shimmy.signals import ACCEL, BAND_HZ, DEFAULT_STEP, TORQUE
+
 __all__ = ["DEFAULT_MASSES_G", "DEFAULT_ACCELERATION", "DEFAULT_RESIDUAL_G", "FS_OUT",
            "NFFT", "SOFTENING_KEY", "wheel_order_hz", "resample", "spectrum", "order_track",
            "track_vs_speed", "peak", "campbell", "effective_unbalance", "runup_case",
@@ -120,19 +122,15 @@ DEFAULT_ACCELERATION = 0.75
 DEFAULT_RESIDUAL_G = 7.0
 DEFAULT_SETTLE_S = 2.0
 DEFAULT_HOLD_S = 0.5
-DEFAULT_STEP = 1e-3
 FS_OUT = 160.0          # [Hz] the paper's sampling frequency
 NFFT = 8192             # 160 / 8192 = 0.01953 Hz
 TRACK_WINDOW_S = 1.0
 SPEED_GRID_KMH = 0.5
-BAND_HZ = (13.0, 18.0)
 #: The softening element: data-set key and component (G bush fore-aft).
 SOFTENING_KEY = ("bushings.lower_arm_rear.translational_N_per_m", 0)
 
-ACCEL = "steering.steering_wheel_acceleration"
 SPEED = "road.vehicle_speed"
 X_WHEEL = "suspension.x_left"
-TORQUE = "steering.steering_torque"
 RECORDED = (ACCEL, SPEED, X_WHEEL, TORQUE)
 
 

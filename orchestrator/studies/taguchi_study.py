@@ -145,14 +145,12 @@ import time
 import numpy as np
 
 from fmus.suspension.vehicle import VehicleError, default_vehicle, get, set_value, validate
+from orchestrator.shimmy.signals import ACCEL, BAND_HZ, DEFAULT_STEP
 
 __all__ = ["Factor", "FACTORS", "FACTOR_LETTERS", "apply_levels", "check_design",
            "spectral_response", "cosim_response", "taguchi_run", "run_study", "confirm_task",
            "mode_split", "compare_modes", "confirmation", "agreement", "effects_png",
-           "TaguchiStudyError", "DEFAULT_CASE", "BAND_HZ", "spearman"]
-
-BAND_HZ = (13.0, 18.0)
-ACCEL = "steering.steering_wheel_acceleration"
+           "TaguchiStudyError", "DEFAULT_CASE", "spearman"]
 
 #: The paper's numerical case.
 DEFAULT_CASE = {"speed_kmh": 120.0, "road_class": "D", "unbalance_g": 40.0, "seed": 1,
@@ -454,7 +452,7 @@ def _spectrum_metrics(t, a, band=BAND_HZ):
             "psd_15hz": float(P[i15]), "f_hz": f, "psd": P}
 
 
-def cosim_response(vehicle, case=None, stop_time=10.0, step=1e-3, engine="cosim",
+def cosim_response(vehicle, case=None, stop_time=10.0, step=DEFAULT_STEP, engine="cosim",
                    fmu_paths=None):
     """Time-domain response (band RMS [rad/s^2]) of one design."""
     t, a = _time_domain(vehicle, case, stop_time, step, engine, fmu_paths)
@@ -478,7 +476,7 @@ def taguchi_run(args):
         out = spectral_response(v, args.get("case"))
     elif kind in ("cosim", "monolithic"):
         out = cosim_response(v, args.get("case"), args.get("stop_time", 10.0),
-                             args.get("step", 1e-3), "cosim" if kind == "cosim" else
+                             args.get("step", DEFAULT_STEP), "cosim" if kind == "cosim" else
                              "monolithic", args.get("fmu_paths"))
     else:
         raise TaguchiStudyError(f"response {kind!r}: allowed 'transfer', 'cosim', "
@@ -506,7 +504,7 @@ def spearman(a, b):
 
 
 def agreement(vehicle=None, runs=(0, 13, 26), case=None, engine="monolithic",
-              stop_time=10.0, step=1e-3, fmu_paths=None):
+              stop_time=10.0, step=DEFAULT_STEP, fmu_paths=None):
     """Transfer response against a time-domain simulation for a few L27 runs.
 
     Returns ``{"runs", "transfer", "time_domain", "ratio", "ratio_spread",
@@ -627,7 +625,7 @@ def confirm_task(args):
     return out
 
 
-def confirmation(before, after, case=None, duration_s=51.2, settle_s=1.0, step=1e-3,
+def confirmation(before, after, case=None, duration_s=51.2, settle_s=1.0, step=DEFAULT_STEP,
                  fmu_paths=None, scheduler="serial", progress=False):
     """Co-simulate both designs in the 120 km/h ISO D + unbalance case
     (same road seed) and compare: ``reduction_15hz`` and ``reduction_band``
@@ -651,7 +649,7 @@ def confirmation(before, after, case=None, duration_s=51.2, settle_s=1.0, step=1
 
 # -------------------------------------------------------------------- study
 def run_study(vehicle=None, response="transfer", scheduler="serial", progress=False,
-              case=None, stop_time=10.0, step=1e-3, fmu_dir=None, confirm=True,
+              case=None, stop_time=10.0, step=DEFAULT_STEP, fmu_dir=None, confirm=True,
               confirm_time=51.2, settle_time=1.0, agreement_runs=(0, 13, 26),
               agreement_engine="monolithic", agreement_time=10.0, log=None):
     """The whole study: 27 runs, analysis, verification, modes, confirmation.
