@@ -17,7 +17,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmu_helpers import Session
 
 from fmus.framework.build import FMUS_DIR, SPECS, build_fmu, shipped_package
-from fmus.framework.native_build import NATIVE_DIR, config_header, host_requirements
+from fmus.framework.native_build import config_header, host_requirements
 
 #: Offset the patched Tire copy adds to every Real output: far above any
 #: output of the shipped Tire at rest, so the two builds cannot be confused.
@@ -60,8 +60,6 @@ def _loader(path):
 def patched_tire(tmp_path_factory):
     """A Tire FMU built, by the same interpreter, from a copy of ``fmus/``
     whose Tire slave offsets every Real output by :data:`OFFSET`."""
-    if "Tire" not in SPECS:
-        pytest.skip("no Tire FMU")
     root = tmp_path_factory.mktemp("patched_src")
     shutil.copytree(FMUS_DIR, root / "fmus",
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
@@ -80,8 +78,6 @@ def patched_tire(tmp_path_factory):
 
 def test_identical_sources_build_identical_guid_and_model_description(fmu_paths, tmp_path):
     for model in ("Tire", "Road"):
-        if model not in fmu_paths:
-            continue
         again = build_fmu(model, tmp_path / model)
         assert _guid(again) == _guid(fmu_paths[model]), model
         assert _md(again) == _md(fmu_paths[model]), model
@@ -89,22 +85,18 @@ def test_identical_sources_build_identical_guid_and_model_description(fmu_paths,
 
 
 def test_guid_is_a_uuid_and_defined_for_the_loader(fmu_paths):
-    uses_guid = "SHIMMY_GUID" in (NATIVE_DIR / "loader.c").read_text()
     for model, path in fmu_paths.items():
         guid = _guid(path)
         if not re.fullmatch(r"[0-9a-f]{8}(-[0-9a-f]{4}){3}-[0-9a-f]{12}", guid):
             pytest.fail(f"{model}: GUID {guid!r} is not a UUID")
         header = config_header(dict(host_requirements(model), guid=guid))
         assert f'#define SHIMMY_GUID "{guid}"' in header.splitlines(), model
-        if uses_guid:
-            # The C string literal of SHIMMY_GUID ends up verbatim in .rodata
-            # (an unused macro leaves no trace, hence the condition).
-            assert guid.encode() in _loader(path), model
+        # The loader compares the instantiating host's GUID with SHIMMY_GUID,
+        # so its C string literal ends up verbatim in .rodata.
+        assert guid.encode() in _loader(path), model
 
 
 def test_different_content_builds_a_different_guid(fmu_paths, patched_tire, tmp_path):
-    if "Tire" not in fmu_paths:
-        pytest.skip("no Tire FMU")
     shipped = fmu_paths["Tire"]
     assert _guid(patched_tire) != _guid(shipped)
     assert shipped_package(patched_tire) != shipped_package(shipped)
@@ -128,8 +120,6 @@ def _outputs(session):
 
 
 def test_two_builds_of_one_model_run_their_own_code_in_one_process(fmu_paths, patched_tire):
-    if "Tire" not in fmu_paths:
-        pytest.skip("no Tire FMU")
     # Patched build first: before the package names were unique, the shipped
     # build then ran the patched code (and the other way round).
     patched = Session(patched_tire, instance_name="patched").init()
@@ -155,8 +145,6 @@ def test_two_builds_of_one_model_run_their_own_code_in_one_process(fmu_paths, pa
 
 
 def test_a_wrong_guid_is_refused(fmu_paths, tmp_path):
-    if "SHIMMY_GUID" not in (NATIVE_DIR / "loader.c").read_text():
-        pytest.skip("the native loader does not check SHIMMY_GUID yet")
     path = fmu_paths["Tire"]
     md = fmpy.read_model_description(str(path))
     d = fmpy.extract(str(path), str(tmp_path / "x"))

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from orchestrator.cosim import master
 from orchestrator.cosim.ssp import read_system, write_ssp
 from orchestrator.cosim.system import Experiment
 from orchestrator.shimmy.system import case_parameters, shimmy_system
 
-master = pytest.importorskip("orchestrator.cosim.master")
 pytest.importorskip("libcosimpy")
 
 H = 1e-3
@@ -25,8 +25,6 @@ MODELS = ("Suspension", "Tire", "Road", "Steering")
 
 @pytest.fixture(scope="module")
 def ssp(fmu_paths, tmp_path_factory):
-    if not all(m in fmu_paths for m in MODELS):
-        pytest.skip("not every FMU is built")
     from fmus.suspension.vehicle import load_vehicle
 
     s = shimmy_system({m: str(Path(fmu_paths[m]).resolve()) for m in MODELS},

@@ -28,8 +28,6 @@ def test_shipped_code_has_names_unique_to_each_fmu(fmu_paths):
 
 
 def test_two_fmus_in_one_process_keep_their_own_code(fmu_paths):
-    if not {"Suspension", "Steering"} <= set(fmu_paths):
-        pytest.skip("needs Suspension and Steering")
     a = Session(fmu_paths["Suspension"]).init()
     b = Session(fmu_paths["Steering"]).init()
     pa, pb = shipped_package(fmu_paths["Suspension"]), shipped_package(fmu_paths["Steering"])
@@ -70,8 +68,6 @@ def test_bad_start_value_is_refused(tmp_path):
 @pytest.mark.parametrize("model", list(SPECS))
 def test_readme_variable_table_is_generated(model):
     path = FMUS_DIR / SPECS[model].folder / "README.md"
-    if not path.exists():
-        pytest.skip(f"{model} has no README yet")
     cls = SPECS[model].slave_class()
     text = path.read_text()
     assert docs.BEGIN in text, f"{path}: no generated variable table"
@@ -141,8 +137,7 @@ def test_only_linux64_binaries_and_only_capabilities_they_implement(fmu_paths, t
 
 def test_without_the_loader_no_input_derivatives_are_declared(tmp_path):
     interpolating = [m for m in SPECS if SPECS[m].slave_class().INTERPOLATE_INPUTS]
-    if not interpolating:
-        pytest.skip("no FMU reads input derivatives")
+    assert interpolating, "no FMU reads input derivatives: nothing to check"
     path = build_fmu(interpolating[0], tmp_path, native_loader=False)
     model_id, interpolates = _capabilities(path)
     assert not interpolates

@@ -54,8 +54,6 @@ def _hand_wiring():
 
 @pytest.fixture(scope="module")
 def ssp(fmu_paths, tmp_path_factory):
-    if not all(m in fmu_paths for m in MODELS):
-        pytest.skip("not every FMU is built")
     d = tmp_path_factory.mktemp("foreign")
     for m in MODELS:
         shutil.copy(fmu_paths[m], d / f"{m}.fmu")

@@ -532,8 +532,6 @@ def results(fmu_paths, tmp_path_factory):
     """model -> case -> the child's answer (all FMUs' children run at once)."""
     procs = {}
     for model in MODELS:
-        if model not in fmu_paths:
-            continue
         spec = _spec(fmu_paths[model], tmp_path_factory.mktemp(f"safety_{model}"))
         spec["cases"] = [c for c in CASES if _applies(c, spec)]
         p = subprocess.Popen([sys.executable, __file__], stdin=subprocess.PIPE,
@@ -560,9 +558,7 @@ def results(fmu_paths, tmp_path_factory):
 
 
 def _result(results, model, case):
-    r = results.get(model)
-    if r is None:
-        pytest.skip(f"{model} FMU not built")
+    r = results[model]
     if case not in r["cases"]:
         if r["crashed_in"] is not None or case in r["spec"]["cases"]:
             raise AssertionError(f"{model}: the driver died (exit {r['rc']}) in case "

@@ -35,8 +35,6 @@ def _fmpy_run(path, inputs, outputs):
 
 @pytest.mark.parametrize("model", ["Suspension", "Tire", "Road", "Steering", "Excitation"])
 def test_libcosim_equals_fmpy(fmu_paths, model):
-    if model not in fmu_paths:
-        pytest.skip(f"{model} FMU not built")
     path = fmu_paths[model]
     probe = Session(path)
     inputs = _inputs(probe)

@@ -69,8 +69,6 @@ def bare_python(tmp_path_factory):
     ("Steering", None), ("Tire", None), ("Road", None),
 ])
 def test_fmu_runs_without_the_project(bare_python, fmu_paths, model, inputs, tmp_path):
-    if model not in fmu_paths:
-        pytest.skip(f"{model} FMU not built")
     path = fmu_paths[model]
     probe = Session(path)
     if inputs is None:

@@ -153,8 +153,7 @@ def test_run_any_ssp(fmu_dir, cli_env, tmp_path):
     e = subprocess.run([sys.executable, "-m", "orchestrator.cli", "export-ssp", str(ssp),
                         "--fmu-dir", str(fmu_dir), "--stop-time", "0.2"],
                        capture_output=True, text=True, env=cli_env, cwd=ROOT, timeout=300)
-    if e.returncode != 0 or not ssp.exists():
-        pytest.skip(f"export-ssp not available: {e.stderr.strip()[-200:]}")
+    assert e.returncode == 0 and ssp.exists(), e.stderr
     p = shimmy(cli_env, "--system", str(ssp), "--json", "--no-plots", "--out",
                str(tmp_path / "ssp"))
     assert p.returncode == 0, p.stderr

@@ -31,8 +31,6 @@ MODELS = ("Suspension", "Tire", "Road", "Steering")
 
 @pytest.fixture(scope="module")
 def fmus(fmu_paths):
-    if not all(m in fmu_paths for m in MODELS):
-        pytest.skip("not every FMU is built")
     return {m: str(Path(fmu_paths[m]).resolve()) for m in MODELS}
 
 

@@ -17,8 +17,6 @@ N_PERIODS = 5    # the first is dropped as transient
 
 @pytest.mark.parametrize("pattern", ["anti_phase", "left"])
 def test_cosim_frf_matches_python_control(fmu_paths, pattern):
-    if "Excitation" not in fmu_paths:
-        pytest.skip("Excitation FMU not built")
     h = 1e-3
     case = case_parameters(120.0, "none", 0.0)
     system = shimmy_system(fmu_paths, None, case, Experiment(0.0, N_PERIODS * PERIOD, h))
