@@ -3,7 +3,8 @@
 Steps for FMU ``X`` whose code is ``fmus/<x>/`` (physics + ``fmu.py``):
 
 1. Stage ``shimmy_fmu_<x>_<hash>/`` = this framework + the modules of
-   ``fmus/<x>`` that its ``fmu.py`` imports, under a package name unique to
+   ``fmus/`` that ``fmus/<x>/fmu.py`` imports (its own folder's and, e.g.,
+   the vehicle data set of ``fmus/suspension`` with its data file), under a package name unique to
    the FMU and to its content (a hash of the staged tree), so two FMUs, or
    two builds of one FMU, in one process never shadow each other's modules
    and an installed copy of this project is never used. TOML data files
@@ -82,8 +83,14 @@ class FmuSpec:
         return f"shimmy_fmu_{self.folder}"
 
     def slave_class(self):
+        """The pythonfmu slave class (imports pythonfmu)."""
         mod = importlib.import_module(f"fmus.{self.folder}.fmu")
         return getattr(mod, self.model)
+
+    def variables(self):
+        """The FMU's variable table from ``fmus/<folder>/interface.py``,
+        without importing the slave class or pythonfmu."""
+        return importlib.import_module(f"fmus.{self.folder}.interface").VARIABLES
 
 
 SPECS = {s.model: s for s in (FmuSpec("Suspension", "suspension"), FmuSpec("Tire", "tire"),
@@ -132,11 +139,30 @@ def _imported_modules(path: Path, pkg_root: Path):
     return found
 
 
-def _prune_to_imports(pkg: Path, folder: str):
-    """Drop the model folder's modules that its ``fmu.py`` never imports
-    (studies, calibration, plotting): what is not shipped cannot pull a
-    package into the FMU's run-time requirements."""
-    todo = [pkg / folder / "fmu.py", pkg / folder / "__init__.py"]
+def _model_folders_imported(folder: str):
+    """Model folders (not the framework) whose modules ``fmus/<folder>/fmu.py``
+    imports, transitively, itself first: e.g. the vehicle data set of
+    ``suspension`` for the Tire and Steering parameters."""
+    todo = [FMUS_DIR / folder / "fmu.py"]
+    seen, folders = set(), [folder]
+    while todo:
+        f = todo.pop()
+        if f in seen:
+            continue
+        seen.add(f)
+        top = f.relative_to(FMUS_DIR).parts[0]
+        if top != "framework" and top not in folders:
+            folders.append(top)
+        todo.extend(_imported_modules(f, FMUS_DIR))
+    return folders
+
+
+def _prune_to_imports(pkg: Path, folders):
+    """Drop the model folders' modules that ``fmu.py`` of the first one never
+    imports, directly or not (studies, calibration, plotting, physics of
+    the other folders): what is not shipped cannot pull a package into the
+    FMU's run-time requirements."""
+    todo = [pkg / folders[0] / "fmu.py"] + [pkg / f / "__init__.py" for f in folders]
     keep = set()
     while todo:
         f = todo.pop()
@@ -144,9 +170,10 @@ def _prune_to_imports(pkg: Path, folder: str):
             continue
         keep.add(f)
         todo.extend(_imported_modules(f, pkg))
-    for f in (pkg / folder).rglob("*.py"):
-        if f not in keep:
-            f.unlink()
+    for folder in folders:
+        for f in (pkg / folder).rglob("*.py"):
+            if f not in keep:
+                f.unlink()
 
 
 def _stage(spec, root: Path, package: str):
@@ -156,10 +183,13 @@ def _stage(spec, root: Path, package: str):
         f'"""{spec.model} FMU code shipped by shimmy-cosim (unique package name)."""\n')
     shutil.copytree(FMUS_DIR / "framework", pkg / "framework", ignore=shutil.ignore_patterns(
         "__pycache__", "*.pyc", "build.py", "native_build.py", "native", "docs.py"))
-    shutil.copytree(FMUS_DIR / spec.folder, pkg / spec.folder, ignore=_IGNORE)
-    _prune_to_imports(pkg, spec.folder)
-    for data in sorted((pkg / spec.folder).rglob("*.toml")):
-        _toml_to_json(data)
+    folders = _model_folders_imported(spec.folder)
+    for folder in folders:
+        shutil.copytree(FMUS_DIR / folder, pkg / folder, ignore=_IGNORE)
+    _prune_to_imports(pkg, folders)
+    for folder in folders:
+        for data in sorted((pkg / folder).rglob("*.toml")):
+            _toml_to_json(data)
     script = root / f"{package}_slave.py"
     script.write_text(
         f'"""pythonfmu entry script of the {spec.model} FMU."""\n'
@@ -494,7 +524,7 @@ def build_fmu(model: str, out_dir, native_loader=True, start_values=None) -> Pat
         loader = None
         if native_loader:
             from . import native_build
-            loader = native_build.LoaderBuild(raw, model)
+            loader = native_build.LoaderBuild(raw, model, variables)
             for name in loader.remove:
                 entries.pop(name, None)
             entries.update(loader.files)

@@ -16,6 +16,7 @@ site-packages folders holding the modules the FMU imports (numpy, scipy).
 from __future__ import annotations
 
 import hashlib
+import math
 import importlib.util
 import os
 import shlex
@@ -175,20 +176,26 @@ _CAUSALITIES = {"parameter": "p", "calculatedParameter": "c", "input": "i", "out
                 "local": "l", "independent": "x"}
 
 
-def variable_table(md_xml: bytes) -> list:
-    """``[vr, type, causality, settable, name]`` of every variable of a
-    modelDescription, sorted by value reference: the loader checks every
-    get/set against it before pythonfmu sees the call.
+def variable_table(md_xml: bytes, variables=()) -> list:
+    """``[vr, type, causality, settable, name, lo, hi, lo_open, range]`` of
+    every variable of a modelDescription, sorted by value reference: the
+    loader checks every get/set against it before pythonfmu sees the call,
+    and sets inputs itself with the range check of :meth:`.variables.Var.check`.
 
     Type and causality are the one-letter codes of ``loader.c``; settable:
     a parameter or input that is not constant (FMI 2.0 defaults: causality
-    local, variability continuous).
+    local, variability continuous).  ``lo``, ``hi`` [variable's unit],
+    ``lo_open`` (the minimum itself is excluded) and ``range`` (the text of
+    :meth:`.variables.Var.range_text`, for the error message) come from the
+    :class:`.variables.Var` of the same name in ``variables``; a variable
+    not there gets ``-inf, inf, 0, ""``.
 
     Raises
     ------
     BuildError
         A variable without a known type, or a value reference used twice.
     """
+    by_name = {v.name: v for v in variables}
     table = []
     for sv in ET.fromstring(md_xml).iter("ScalarVariable"):
         kind = next((_VARIABLE_TYPES[el.tag] for el in sv if el.tag in _VARIABLE_TYPES), None)
@@ -197,8 +204,13 @@ def variable_table(md_xml: bytes) -> list:
             raise _error(f"native loader: variable {sv.get('name')!r} has no FMI 2.0 type "
                          f"or causality {causality!r} is unknown")
         settable = causality in ("parameter", "input") and sv.get("variability") != "constant"
+        var = by_name.get(sv.get("name"))
+        if var is not None and var.kind in ("Real", "Integer"):
+            rng = [float(var.min), float(var.max), int(var.exclusive_min), var.range_text()]
+        else:
+            rng = [-math.inf, math.inf, 0, var.range_text() if var is not None else ""]
         table.append([int(sv.get("valueReference")), kind, _CAUSALITIES[causality],
-                      int(settable), sv.get("name")])
+                      int(settable), sv.get("name"), *rng])
     table.sort()
     vrs = [row[0] for row in table]
     if len(set(vrs)) != len(vrs):
@@ -207,9 +219,17 @@ def variable_table(md_xml: bytes) -> list:
     return table
 
 
+def _c_double(x: float) -> str:
+    """``x`` as an exact C99 literal (hexadecimal; HUGE_VAL for infinities)."""
+    if math.isinf(x):
+        return "HUGE_VAL" if x > 0 else "-HUGE_VAL"
+    return x.hex()
+
+
 def _variables_define(table) -> str:
-    rows = "".join(f"{{{vr}u, '{kind}', '{caus}', {settable}, {_c_string(name)}}}, "
-                   for vr, kind, caus, settable, name in table)
+    rows = "".join(f"{{{vr}u, '{kind}', '{caus}', {settable}, {_c_string(name)}, "
+                   f"{_c_double(lo)}, {_c_double(hi)}, {lo_open}, {_c_string(rng)}}}, "
+                   for vr, kind, caus, settable, name, lo, hi, lo_open, rng in table)
     return f"#define SHIMMY_VARIABLES {rows}"
 
 
@@ -310,6 +330,8 @@ class LoaderBuild:
         The FMU as pythonfmu wrote it.
     model : str
         Model name (fallback for the modelIdentifier).
+    variables : sequence of Var, optional
+        The FMU's variable table: ranges the loader checks itself.
 
     Raises
     ------
@@ -317,7 +339,7 @@ class LoaderBuild:
         The FMU has no pythonfmu Linux binary.
     """
 
-    def __init__(self, raw_fmu, model):
+    def __init__(self, raw_fmu, model, variables=()):
         raw_fmu = Path(raw_fmu)
         with zipfile.ZipFile(raw_fmu) as z:
             md = z.read("modelDescription.xml")
@@ -331,7 +353,7 @@ class LoaderBuild:
             raise _error(f"native loader: {self.arc} in {raw_fmu.name} is not pythonfmu's binary")
         self.model_id = model_id
         self.cfg = host_requirements(model_id)
-        self.cfg["variables"] = variable_table(md)
+        self.cfg["variables"] = variable_table(md, variables)
         #: zip entries added next to the loader (name -> bytes)
         self.files = {f"{PLATFORM_DIR}/{self.cfg['inner_lib']}": original,
                       "documentation/host_requirements.txt":

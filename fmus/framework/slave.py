@@ -132,6 +132,42 @@ def _derivative_channel(slave):
                             [ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_double)])
 
 
+def _bind_channel(slave):
+    """``shimmy_fmu_bind`` and ``shimmy_fmu_var_index`` of the native
+    loader, or None."""
+    import ctypes
+    bind = _loader_function(slave, "shimmy_fmu_bind", ctypes.c_int,
+                            [ctypes.POINTER(ctypes.POINTER(ctypes.c_double)),
+                             ctypes.POINTER(ctypes.POINTER(ctypes.c_int)),
+                             ctypes.POINTER(ctypes.POINTER(ctypes.c_int)),
+                             ctypes.POINTER(ctypes.c_size_t)])
+    index = _loader_function(slave, "shimmy_fmu_var_index", ctypes.c_long, [ctypes.c_uint])
+    return None if bind is None or index is None else (bind, index)
+
+
+#: Positions in the flags the loader and the slave share (``loader.c``,
+#: FLAG_*): outputs stale, terminated, a set makes the outputs stale.
+_STALE, _TERMINATED, _MARK_STALE, _N_FLAGS = range(4)
+
+
+def _native_arrays(slave):
+    """``(real, ints, flags, index)`` shared with the native loader: numpy
+    views of the instance's value arrays and flags in the loader, and value
+    reference -> position; None without the loader (or its variable table)."""
+    channel = _bind_channel(slave)
+    if channel is None:
+        return None
+    import ctypes
+    bind, index = channel
+    real, ints, flags = (ctypes.POINTER(ctypes.c_double)(), ctypes.POINTER(ctypes.c_int)(),
+                         ctypes.POINTER(ctypes.c_int)())
+    n = ctypes.c_size_t(0)
+    if not bind(ctypes.byref(real), ctypes.byref(ints), ctypes.byref(flags), ctypes.byref(n)):
+        return None
+    return (np.ctypeslib.as_array(real, (n.value,)), np.ctypeslib.as_array(ints, (n.value,)),
+            np.ctypeslib.as_array(flags, (_N_FLAGS,)), index)
+
+
 def _start_overrides(cls):
     """Parameter start values shipped with the FMU (``start_values.json`` at
     the root of its unique package, written by ``shimmy build-fmus
@@ -188,13 +224,17 @@ def _entry(name, func):
     point reports it once and the subclass's code after it does not run."""
     default = _ENTRY_POINTS[name]
     before = "_begin_experiment" if name == "setup_experiment" else None
+    hot = name == "do_step"
 
     @functools.wraps(func)
     def entry(self, *args):
         if self._entry_depth:
             return func(self, *args)
         self._entry_depth = 1
+        native = self._native
         try:
+            if native:
+                self._pull()
             if before:
                 getattr(self, before)(*args)
             return func(self, *args)
@@ -203,6 +243,10 @@ def _entry(name, func):
             return default(args)
         finally:
             self._entry_depth = 0
+            if native:
+                # a step changes only what it computes; the other calls may
+                # set or restore anything
+                self._push(everything=not hot)
 
     entry._shimmy_entry = True
     return entry
@@ -247,6 +291,9 @@ class TableSlave(Fmi2Slave):
         self._computed = [v.name for v in self.VARIABLES if v.causality in ("output", "local")]
         self._real_outputs = [v.name for v in self.VARIABLES
                               if v.causality == "output" and v.kind == "Real"]
+        native = _native_arrays(self)
+        self._native = native is not None
+        self._flags = native[2] if native else np.zeros(_N_FLAGS, dtype=np.intc)
         self.initialized = False
         self.terminated = False
         self.failed = None
@@ -282,6 +329,92 @@ class TableSlave(Fmi2Slave):
             if isinstance(self.values[var.name], int) and not isinstance(
                     self.values[var.name], bool):
                 self.values[var.name] = float(self.values[var.name])
+        self._bind_arrays(native)
+
+    # ------------------------------------------------- value arrays
+    def _bind_arrays(self, native):
+        """Index tables of the value arrays ``self.real`` (Real) and
+        ``self.ints`` (Integer, Boolean as 0/1): with the native loader its
+        arrays, which the host's get/set use; else arrays of our own."""
+        if native:
+            self.real, self.ints, _, index = native
+            pos = {vr: index(vr) for vr in self.vars}
+        else:
+            n = len(self.vars)
+            self.real, self.ints = np.zeros(n), np.zeros(n, dtype=np.intc)
+            pos = {vr: k for k, vr in enumerate(sorted(self.vars))}
+        groups = {}
+        for vr, sv in self.vars.items():
+            var = self.table.get(sv.name)
+            if var is None or var.kind == "String" or pos[vr] < 0:
+                continue
+            moved = "in" if var.causality == "input" else \
+                "out" if var.causality in ("output", "local") else "par"
+            groups.setdefault((moved, var.kind), []).append((var.name, pos[vr]))
+
+        def table(keys):
+            rows = [row for key in keys for row in groups.get(key, ())]
+            return [r[0] for r in rows], np.array([r[1] for r in rows], dtype=np.intp)
+
+        kinds = ("in", "out", "par")
+        self._real_in = table([("in", "Real")])
+        self._int_in = table([("in", "Integer")])
+        self._bool_in = table([("in", "Boolean")])
+        self._real_out = table([("out", "Real")])
+        self._int_out = table([("out", "Integer"), ("out", "Boolean")])
+        self._real_all = table([(m, "Real") for m in kinds])
+        self._int_all = table([(m, k) for m in kinds for k in ("Integer", "Boolean")])
+        self._push(everything=True)
+
+    def _pull(self):
+        """Inputs from the value arrays into ``self.values``: the host sets
+        them there (the loader does, without calling the slave)."""
+        vals = self.values
+        names, idx = self._real_in
+        if names:
+            vals.update(zip(names, self.real[idx].tolist()))
+        for (names, idx), conv in ((self._int_in, int), (self._bool_in, bool)):
+            if names:
+                vals.update(zip(names, map(conv, self.ints[idx].tolist())))
+
+    def _push(self, everything=False):
+        """``self.values`` into the value arrays, where the host reads them:
+        what the slave computes (outputs, locals), or ``everything``."""
+        vals = self.values
+        for (names, idx), arr in (
+                (self._real_all if everything else self._real_out, self.real),
+                (self._int_all if everything else self._int_out, self.ints)):
+            if names:
+                arr[idx] = [vals[n] for n in names]
+
+    @property
+    def _stale(self):
+        """FEEDTHROUGH: inputs set since the outputs were computed (a flag
+        the loader also sets when it sets an input)."""
+        return bool(self._flags[_STALE])
+
+    @_stale.setter
+    def _stale(self, value):
+        self._flags[_STALE] = 1 if value else 0
+
+    @property
+    def initialized(self):
+        """exitInitializationMode done (and no fmi2Reset since)."""
+        return self._initialized
+
+    @initialized.setter
+    def initialized(self, value):
+        self._initialized = bool(value)
+        self._flags[_MARK_STALE] = 1 if value and self.FEEDTHROUGH else 0
+
+    @property
+    def terminated(self):
+        """fmi2Terminate done: the loader leaves every set to the slave."""
+        return bool(self._flags[_TERMINATED])
+
+    @terminated.setter
+    def terminated(self, value):
+        self._flags[_TERMINATED] = 1 if value else 0
 
     # ---------------------------------------------------------- helpers
     def _set(self, name, value):
@@ -445,18 +578,32 @@ class TableSlave(Fmi2Slave):
                 else:
                     if self.FEEDTHROUGH and self.initialized:
                         self._stale = True
+                    if self._native:  # a call the loader left to us
+                        self._push(everything=True)
                     return
         except (KeyError, TypeError):
             pass
         # Not a plain in-range Real input: the checked path (it sets the
         # values in order again and reports the first bad one).
+        if self._native:
+            self._pull()
         self._guard(super().set_real, vrs, values)
         if self.FEEDTHROUGH and self.initialized:
             self._stale = True
+        if self._native:
+            self._push(everything=True)
 
     def get_real(self, vrs):
         try:
-            if self._stale:
+            if self._native:
+                # the loader answers gets itself unless the outputs are stale
+                self._pull()
+                if self._stale:
+                    try:
+                        self._refresh()
+                    finally:
+                        self._push()
+            elif self._stale:
                 self._refresh()
             vals, names = self.values, self._real_names
             try:

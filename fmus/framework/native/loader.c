@@ -38,6 +38,7 @@
 #include <ctype.h>
 #include <dlfcn.h>
 #include <limits.h>
+#include <math.h>
 #include <pthread.h>
 #include <signal.h>
 #include <stdarg.h>
@@ -587,11 +588,18 @@ __attribute__((visibility("default"))) int shimmy_fmu_input_derivative(
  * says (category logStatusError): most tools instantiate with logging off,
  * and a bare fmi2Error tells their user nothing. */
 
+/* Flags the slave and the loader share (see "Variable values in C"). */
+enum { FLAG_STALE, FLAG_TERMINATED, FLAG_MARK_STALE, N_FLAGS };
+
 typedef struct Inst {
     fmi2Component c;            /* pythonfmu's component: what the host holds */
     fmi2CallbackFunctions cb;   /* the host's callbacks, completed (see fmi2Instantiate) */
     char name[256];
     int dead;
+    int bound;                  /* the slave keeps real[]/ints[] current (shimmy_fmu_bind) */
+    double *real;               /* Real values, by position in VARS */
+    int *ints;                  /* Integer and Boolean (0/1) values, by position in VARS */
+    int flags[N_FLAGS];
     struct Inst *next;
 } Inst;
 
@@ -754,6 +762,9 @@ typedef struct {
     char causality;  /* p parameter, c calculatedParameter, i input, o output, l local, x independent */
     char settable;   /* parameter or input, not constant */
     const char *name;
+    double lo, hi;   /* allowed range (Real, Integer) */
+    int lo_open;     /* lo itself is not allowed */
+    const char *range; /* the slave's text of the range, for the error message */
 } VarInfo;
 
 static const VarInfo VARS[] = {SHIMMY_VARIABLES}; /* sorted by vr */
@@ -820,6 +831,162 @@ static int check_vrs(Inst *in, const char *func, const fmi2ValueReference vr[], 
     (void)set;
 #endif
     return 0;
+}
+
+/* ---- Variable values in C --------------------------------------------
+ * Every Real, Integer and Boolean value of an instance lives in two arrays
+ * the loader owns (real[], ints[], one slot per variable, by position in
+ * VARS); the slave sees them as numpy views (shimmy_fmu_bind at
+ * instantiation) and keeps them current: it copies the inputs into its
+ * variable dict when one of its entry points starts and writes back what
+ * it computed when it returns.  So fmi2Get{Real,Integer,Boolean} are
+ * answered here, and fmi2Set of inputs is done here with the range check of
+ * Var.check (same message text), without entering Python; only
+ * instantiation, initialization, doStep, FMU states, reset, parameters and
+ * Strings reach the slave.  Direct feedthrough: a set here marks the
+ * outputs stale (FLAG_STALE, when the slave set FLAG_MARK_STALE: a
+ * FEEDTHROUGH FMU after initialization) and the next get goes to the slave,
+ * which recomputes them from the new inputs first, exactly as before.
+ * After fmi2Terminate (FLAG_TERMINATED) sets go to the slave, which refuses
+ * them with its own message. */
+#ifdef SHIMMY_VARIABLES
+static size_t var_pos(fmi2ValueReference vr) { return (size_t)(var_find(vr) - VARS); }
+
+/* Python's repr(x) of a double: the shortest decimal that reads back as x,
+ * fixed notation for exponents -4..15, else d.ddde+XX. */
+static void py_repr(double x, char *out, size_t len) {
+    if (isnan(x)) { snprintf(out, len, "nan"); return; }
+    if (isinf(x)) { snprintf(out, len, x < 0 ? "-inf" : "inf"); return; }
+    char e[48];
+    for (int p = 0; p < 17; p++) {
+        snprintf(e, sizeof e, "%.*e", p, x);
+        if (strtod(e, NULL) == x) break;
+    }
+    const char *s = e;
+    int neg = *s == '-';
+    if (neg) s++;
+    char dig[24];
+    int nd = 0;
+    for (; *s && *s != 'e'; s++)
+        if (isdigit((unsigned char)*s) && nd < 23) dig[nd++] = *s;
+    while (nd > 1 && dig[nd - 1] == '0') nd--;  /* %.Ne may pad with zeros */
+    dig[nd] = 0;
+    int ex = *s == 'e' ? atoi(s + 1) : 0;
+    char buf[64];
+    char *b = buf;
+    if (neg) *b++ = '-';
+    if (ex >= -4 && ex < 16) {
+        if (ex < 0) {
+            b += sprintf(b, "0.");
+            for (int k = 0; k < -ex - 1; k++) *b++ = '0';
+            b += sprintf(b, "%s", dig);
+        } else {
+            for (int k = 0; k <= ex; k++) *b++ = k < nd ? dig[k] : '0';
+            *b++ = '.';
+            if (nd > ex + 1) b += sprintf(b, "%s", dig + ex + 1);
+            else *b++ = '0';
+        }
+        *b = 0;
+    } else {
+        *b++ = dig[0];
+        if (nd > 1) b += sprintf(b, ".%s", dig + 1);
+        sprintf(b, "e%c%02d", ex < 0 ? '-' : '+', ex < 0 ? -ex : ex);
+    }
+    snprintf(out, len, "%s", buf);
+}
+
+/* 1 if x is allowed for v, else 0 with Var.check's message logged. */
+static int range_ok(Inst *in, const VarInfo *v, double x) {
+    const char *what;
+    if (!isfinite(x)) what = "is not finite";
+    else if ((v->lo_open ? x <= v->lo : x < v->lo) || x > v->hi) what = "is out of range";
+    else return 1;
+    char rep[64];
+    py_repr(x, rep, sizeof rep);
+    INST_ERROR(in, "%s: %s = %s %s: allowed %s", in->name, v->name, rep, what, v->range);
+    return 0;
+}
+
+/* 1 if the loader sets vr[0..n) itself: all inputs, the slave bound, not terminated. */
+static int set_here(Inst *in, const fmi2ValueReference vr[], size_t n) {
+    if (!in->bound || in->flags[FLAG_TERMINATED]) return 0;
+    for (size_t i = 0; i < n; i++)
+        if (var_find(vr[i])->causality != 'i') return 0;
+    return 1;
+}
+
+/* In order, as the slave does: the values before a bad one are kept. */
+#define SET_HERE(in, vr, n, v, store) \
+    do { \
+        fmi2Status st_ = fmi2OK; \
+        for (size_t i = 0; i < (n); i++) { \
+            size_t k = var_pos((vr)[i]); \
+            const VarInfo *var = &VARS[k]; \
+            (void)var; \
+            store; \
+        } \
+        if ((in)->flags[FLAG_MARK_STALE]) (in)->flags[FLAG_STALE] = 1; \
+        return st_; \
+    } while (0)
+
+static fmi2Status set_real_here(Inst *in, const fmi2ValueReference vr[], size_t n,
+                                const fmi2Real v[]) {
+    SET_HERE(in, vr, n, v,
+             if (!range_ok(in, var, v[i])) { st_ = fmi2Error; break; } in->real[k] = v[i]);
+}
+
+static fmi2Status set_integer_here(Inst *in, const fmi2ValueReference vr[], size_t n,
+                                   const fmi2Integer v[]) {
+    SET_HERE(in, vr, n, v,
+             if (!range_ok(in, var, (double)v[i])) { st_ = fmi2Error; break; }
+             in->ints[k] = v[i]);
+}
+
+static fmi2Status set_boolean_here(Inst *in, const fmi2ValueReference vr[], size_t n,
+                                   const fmi2Boolean v[]) {
+    SET_HERE(in, vr, n, v, in->ints[k] = v[i] ? 1 : 0);
+}
+#define GET_HERE(in) ((in)->bound && !(in)->flags[FLAG_STALE])
+#else
+#define GET_HERE(in) 0
+#define var_pos(vr) ((size_t)0)
+#define set_here(in, vr, n) 0
+#define set_real_here(in, vr, n, v) fmi2Error
+#define set_integer_here(in, vr, n, v) fmi2Error
+#define set_boolean_here(in, vr, n, v) fmi2Error
+#endif
+
+/* The slave's view of its instance's values: called by the slave's
+ * constructor during fmi2Instantiate or fmi2Reset (this thread's g_call).
+ * 1 and the arrays, or 0 (no variable table: the slave keeps its own). */
+__attribute__((visibility("default"))) int shimmy_fmu_bind(double **real, int **ints,
+                                                           int **flags, size_t *n)
+{
+    Inst *in = g_call;
+    if (!in || !in->real || !in->ints || !real || !ints || !flags || !n) return 0;
+#ifdef SHIMMY_VARIABLES
+    *n = N_VARS;
+#else
+    return 0;
+#endif
+    *real = in->real;
+    *ints = in->ints;
+    *flags = in->flags;
+    memset(in->flags, 0, sizeof in->flags);
+    in->bound = 1;
+    return 1;
+}
+
+/* Position of value reference vr in the arrays, or -1. */
+__attribute__((visibility("default"))) long shimmy_fmu_var_index(unsigned int vr)
+{
+#ifdef SHIMMY_VARIABLES
+    const VarInfo *v = var_find(vr);
+    return v ? (long)(v - VARS) : -1;
+#else
+    (void)vr;
+    return -1;
+#endif
 }
 
 /* 1 if s is valid UTF-8 (pythonfmu decodes strings with PyUnicode_FromString
@@ -963,12 +1130,25 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     }
     in->cb = cb;
     snprintf(in->name, sizeof in->name, "%s", iname);
+#ifdef SHIMMY_VARIABLES
+    in->real = calloc(N_VARS, sizeof *in->real);
+    in->ints = calloc(N_VARS, sizeof *in->ints);
+    if (!in->real || !in->ints) {
+        free(in->real);
+        free(in->ints);
+        free(in);
+        emit(&cb, iname, fmi2Error, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+#endif
     begin(in);
     fmi2Component c = F.Instantiate(iname, fmuType, fmuGUID ? fmuGUID : "", uri, &in->cb,
                                     visible, loggingOn);
     g_call = NULL;
     g_error_reported = 0;
     if (!c) {
+        free(in->real);
+        free(in->ints);
         free(in);
         return NULL;
     }
@@ -992,6 +1172,8 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c) {
     /* a dead instance's Python objects were released by pythonfmu already:
      * its C++ object is left allocated rather than released twice */
     if (!in->dead) F.FreeInstance(c);
+    free(in->real);
+    free(in->ints);
     free(in);
     if (g_we_initialized) { /* nobody finalizes our interpreter: flush its output now */
         int gil = P.GILStateEnsure();
@@ -1034,24 +1216,47 @@ FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
 FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
     FORWARD("fmi2Reset", Reset, (der_clear(c), 0), (c))
 
-#define GETTER(T, type, letter) \
+/* Real, Integer, Boolean: from the instance's arrays unless the outputs are
+ * stale (see "Variable values in C"). */
+#define GETTER(T, type, letter, load) \
     FMI2_Export fmi2Status fmi2Get##T(fmi2Component c, const fmi2ValueReference vr[], size_t n, \
-                                      type v[]) \
-        FORWARD("fmi2Get" #T, Get##T, check_vrs(in, "fmi2Get" #T, vr, n, v, letter, 0), \
-                (c, vr, n, v))
-GETTER(Real, fmi2Real, 'R')
-GETTER(Integer, fmi2Integer, 'I')
-GETTER(Boolean, fmi2Boolean, 'B')
-GETTER(String, fmi2String, 'S')
+                                      type v[]) { \
+        Inst *in = enter(c, "fmi2Get" #T); \
+        if (!in || !F.Get##T) return fmi2Error; \
+        if (check_vrs(in, "fmi2Get" #T, vr, n, v, letter, 0)) return fmi2Error; \
+        if (GET_HERE(in)) { \
+            for (size_t i = 0; i < n; i++) { \
+                size_t k = var_pos(vr[i]); \
+                v[i] = load; \
+            } \
+            return fmi2OK; \
+        } \
+        begin(in); \
+        return finish(in, "fmi2Get" #T, F.Get##T(c, vr, n, v)); \
+    }
+GETTER(Real, fmi2Real, 'R', in->real[k])
+GETTER(Integer, fmi2Integer, 'I', in->ints[k])
+GETTER(Boolean, fmi2Boolean, 'B', in->ints[k] ? fmi2True : fmi2False)
 
-#define SETTER(T, type, letter) \
+FMI2_Export fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                     fmi2String v[])
+    FORWARD("fmi2GetString", GetString, check_vrs(in, "fmi2GetString", vr, n, v, 'S', 0),
+            (c, vr, n, v))
+
+/* Inputs are set here (see "Variable values in C"), the rest by the slave. */
+#define SETTER(T, type, letter, here) \
     FMI2_Export fmi2Status fmi2Set##T(fmi2Component c, const fmi2ValueReference vr[], size_t n, \
-                                      const type v[]) \
-        FORWARD("fmi2Set" #T, Set##T, check_vrs(in, "fmi2Set" #T, vr, n, v, letter, 1), \
-                (c, vr, n, v))
-SETTER(Real, fmi2Real, 'R')
-SETTER(Integer, fmi2Integer, 'I')
-SETTER(Boolean, fmi2Boolean, 'B')
+                                      const type v[]) { \
+        Inst *in = enter(c, "fmi2Set" #T); \
+        if (!in || !F.Set##T) return fmi2Error; \
+        if (check_vrs(in, "fmi2Set" #T, vr, n, v, letter, 1)) return fmi2Error; \
+        if (set_here(in, vr, n)) return here(in, vr, n, v); \
+        begin(in); \
+        return finish(in, "fmi2Set" #T, F.Set##T(c, vr, n, v)); \
+    }
+SETTER(Real, fmi2Real, 'R', set_real_here)
+SETTER(Integer, fmi2Integer, 'I', set_integer_here)
+SETTER(Boolean, fmi2Boolean, 'B', set_boolean_here)
 
 static int check_strings(Inst *in, const fmi2String v[], size_t n) {
     for (size_t i = 0; i < n; i++)
