@@ -343,6 +343,7 @@ class TableSlave(Fmi2Slave):
             n = len(self.vars)
             self.real, self.ints = np.zeros(n), np.zeros(n, dtype=np.intc)
             pos = {vr: k for k, vr in enumerate(sorted(self.vars))}
+        self._pos = pos  # value reference -> position in the arrays
         groups = {}
         for vr, sv in self.vars.items():
             var = self.table.get(sv.name)
