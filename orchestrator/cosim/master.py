@@ -125,40 +125,43 @@ measures it.
 from __future__ import annotations
 
 import ctypes
-import json
 import math
 import os
 import sys
 import tempfile
 import time as _time
 from collections import deque
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from fmus.framework.variables import ANNOTATION_TOOL
 from orchestrator.cosim.files import atomic_write_text  # noqa: F401 - re-exported for callers
+from orchestrator.cosim.model_description import ModelDescriptionError, read_model_description
+from orchestrator.cosim.plan import (  # noqa: F401 - re-exported for callers
+    ALGORITHMS,
+    DEFAULT_EVALUATION_POINT,
+    EXTRAPOLATIONS,
+    MasterError,
+    Plan,
+    UnitPlan,
+    build_plan,
+    gauss_seidel_order,
+    held_input_points,
+)
+from orchestrator.cosim.result import Failure, Result, write_csv  # noqa: F401 - re-exported
 
 __all__ = ["Master", "MasterError", "Result", "Failure", "simulate", "ALGORITHMS",
            "EXTRAPOLATIONS", "DEFAULT_ALGORITHM", "DEFAULT_EXTRAPOLATION",
            "held_input_points", "DEFAULT_EVALUATION_POINT", "write_csv",
            "atomic_write_text", "gauss_seidel_order"]
 
-ALGORITHMS = ("jacobi", "gauss-seidel")
-EXTRAPOLATIONS = ("none", "linear", "quadratic")
-_DEGREE = {"none": 0, "linear": 1, "quadratic": 2}
-
 #: The default scheme: the most accurate combination that stays stable
 #: (the README's accuracy table).
 DEFAULT_ALGORITHM = "gauss-seidel"
 DEFAULT_EXTRAPOLATION = "quadratic"
 
-#: Evaluation point (fraction of the step) of the held inputs of an FMU.
-DEFAULT_EVALUATION_POINT = 0.5
 # An FMU states where a held input should be sampled with a tool annotation
 # (ANNOTATION_TOOL, "shimmy-cosim"; fmus.framework.variables.Var.evaluation_point),
-# read by held_input_points():
+# read by orchestrator.cosim.plan.held_input_points():
 #
 #     <ScalarVariable name="column_angle" causality="input" ...>
 #       <Real .../>
@@ -175,34 +178,6 @@ _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _HIST = 3  # samples kept per output (quadratic extrapolation needs 3)
 
 
-class MasterError(ValueError):
-    """The system or the run options cannot be run (a configuration error,
-    raised before any FMU is stepped)."""
-
-
-@dataclass
-class Failure:
-    """Why a run stopped early."""
-
-    component: str
-    time: float
-    function: str
-    status: str
-    message: str
-    log: list = field(default_factory=list)
-
-    def __str__(self):
-        text = f"{self.component} failed in {self.function} at t = {self.time:.9g} s " \
-               f"(status {self.status})"
-        if self.message:
-            text += f": {self.message}"
-        return text
-
-    def as_dict(self):
-        return {"component": self.component, "time": self.time, "function": self.function,
-                "status": self.status, "message": self.message, "log": list(self.log)}
-
-
 class _Fail(Exception):
     def __init__(self, unit, function, status, t, message=""):
         super().__init__(function)
@@ -215,78 +190,6 @@ def _check(st, u, function, t):
     the step loop, which tests ``st > 1`` inline)."""
     if isinstance(st, int) and st > 1:
         raise _Fail(u, function, _STATUS[st] if st < 6 else str(st), t)
-
-
-@dataclass
-class Result:
-    """Recorded outputs of a run.
-
-    Attributes
-    ----------
-    time : ndarray
-        Recorded times [s].
-    columns : list of str
-        ``instance.variable`` of each recorded output.
-    data : ndarray, shape (len(time), len(columns))
-    complete : bool
-        False when the run stopped early (see ``failure``).
-    failure : Failure or None
-    info : dict
-        Scheme, step, order, wall time, ... (the content of summary.json).
-    """
-
-    time: np.ndarray
-    columns: list
-    data: np.ndarray
-    complete: bool
-    failure: Failure | None
-    info: dict
-
-    def __getitem__(self, name):
-        return self.data[:, self.columns.index(name)]
-
-    @property
-    def values(self):
-        """``instance.variable`` -> recorded array."""
-        return {c: self.data[:, j] for j, c in enumerate(self.columns)}
-
-    def summary(self, extra=None):
-        s = dict(self.info)
-        s.update({"complete": self.complete,
-                  "failure": self.failure.as_dict() if self.failure else None,
-                  "rows": int(len(self.time)), "columns": list(self.columns),
-                  "end_time": float(self.time[-1]) if len(self.time) else None})
-        if extra:
-            s.update(extra)
-        return s
-
-    def write(self, out_dir, extra=None, csv_name="results.csv",
-              summary_name="summary.json"):
-        """Write the CSV and ``summary.json`` into ``out_dir`` (atomically);
-        returns ``{"csv": path, "summary": path}``."""
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        csv_path = out_dir / csv_name
-        write_csv(csv_path, self.time, self.columns, self.data)
-        summ = self.summary(extra)
-        summ["csv"] = str(csv_path)
-        summ_path = out_dir / summary_name
-        from orchestrator.cosim.files import jsonable
-        atomic_write_text(summ_path, json.dumps(jsonable(summ), indent=2, allow_nan=False)
-                          + "\n")
-        return {"csv": str(csv_path), "summary": str(summ_path)}
-
-
-def write_csv(path, t, columns, data):
-    """CSV in the FMI cross-check form: ``"time","inst.var",...`` then one
-    row per time, ``%.17g`` (round-trip exact); written atomically."""
-    header = ",".join(['"time"'] + [f'"{c}"' for c in columns])
-    fmt = ",".join(["%.17g"] * (1 + len(columns)))
-    table = np.column_stack([np.asarray(t, float),
-                             np.asarray(data, float).reshape(len(t), len(columns))])
-    lines = [header]
-    lines.extend(fmt % tuple(row) for row in table.tolist())
-    return atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 # ------------------------------------------------------------------ helpers
@@ -335,76 +238,6 @@ def _taylor_weights(ts, tau, degree, scale):
     return w
 
 
-def gauss_seidel_order(names, edges):
-    """Topological order of ``names`` on the direct edges ``(a, b)``
-    (``a`` before ``b``), ties in the given order.  Returns ``(order,
-    loops)``: members of cycles are appended in the given order and listed
-    in ``loops``."""
-    preds = {n: set() for n in names}
-    for a, b in edges:
-        if a != b:
-            preds[b].add(a)
-    order, placed = [], set()
-    while len(order) < len(names):
-        for n in names:
-            if n not in placed and preds[n] <= placed:
-                order.append(n)
-                placed.add(n)
-                break
-        else:
-            break
-    loops = [n for n in names if n not in placed]
-    return order + loops, loops
-
-
-def held_input_points(folder, md):
-    """Input name -> evaluation point from the ``shimmy-cosim``
-    (``ANNOTATION_TOOL``) ``HeldInput`` annotations in
-    ``folder/modelDescription.xml`` (``md``: its fmpy model description).
-    Raises :class:`MasterError` naming the FMU, variable and
-    value for one that is not a number in [0, 1] or not on a Real input."""
-    from xml.etree import ElementTree as ET
-
-    path = os.path.join(folder, "modelDescription.xml")
-    try:
-        root = ET.parse(path).getroot()
-    except (OSError, ET.ParseError) as exc:
-        raise MasterError(f"{md.modelName}: cannot read {path}: {exc}") from None
-    vars_ = {v.name: v for v in md.modelVariables}
-    points = {}
-    for sv in root.iter("ScalarVariable"):
-        for tool in sv.findall("Annotations/Tool"):
-            held = tool.find("HeldInput") if tool.get("name") == ANNOTATION_TOOL else None
-            if held is None:
-                continue
-            name, text = sv.get("name"), held.get("evaluationPoint")
-            try:
-                theta = float(text)
-            except (TypeError, ValueError):
-                theta = math.nan
-            v = vars_.get(name)
-            if not 0.0 <= theta <= 1.0 or v is None or v.causality != "input" \
-                    or v.type != "Real":
-                raise MasterError(f"{md.modelName}: annotation HeldInput evaluationPoint="
-                                  f"{text!r} on {name!r}: allowed a number in 0..1 on a "
-                                  "Real input")
-            points[name] = theta
-    return points
-
-
-def _evaluation_point(spec, u, name):
-    """Evaluation point of input ``name`` of unit ``u`` (see Master)."""
-    model = u.held_points.get(name, DEFAULT_EVALUATION_POINT)
-    if spec is None:
-        return model
-    if isinstance(spec, dict):
-        for key in (f"{u.name}.{name}", u.name):
-            if key in spec:
-                return spec[key]
-        return model
-    return spec
-
-
 #: Instance name -> message deque.  fmpy's logger proxy (which formats the
 #: variadic message) keeps one global callback, so every instance's messages
 #: go through one dispatcher keyed by the instance name.
@@ -442,32 +275,112 @@ def _raw(fmu, name):
 
 
 class _Unit:
-    """One FMU instance and its slices of the master's arrays."""
+    """Run-time side of one FMU instance: its :class:`~orchestrator.cosim.plan.
+    UnitPlan` (``plan``), the FMU and its functions, and its slices of the
+    master's arrays.  ``ratio`` .. ``src_cols`` are copies of plan fields
+    read in the step loop (an attribute of a slot is cheaper than a chain)."""
 
-    __slots__ = ("name", "comp", "md", "path", "fmu", "vars", "log", "callbacks",
-                 "out_names", "in_names", "in_src", "dft", "ratio", "theta", "g0", "g1",
-                 "g2", "T", "count", "u", "u_ptr", "g0_ptr", "in_vr", "out_vr", "n_in",
-                 "n_out", "set_real", "get_real", "do_step", "c", "W", "idx3", "tmp", "tmp_flat",
-                 "tmp_rows",
-                 "groups", "held_points",
-                 "src_cols", "post_set", "skip_pre", "col0", "instantiated",
-                 "interp", "Wd", "du", "du_ptr", "der_vr", "der_order", "n_der", "set_der",
-                 "rf_ptr", "rf_u", "rf_uptr", "rf_names",
-                 "tmp_d")
+    __slots__ = ("plan", "name", "path", "fmu", "log", "callbacks", "instantiated", "c",
+                 "set_real", "get_real", "do_step", "set_der",
+                 # plan fields read in the step loop
+                 "ratio", "n_in", "n_out", "interp", "post_set", "skip_pre", "src_cols",
+                 # exchange buffers and history
+                 "g0", "g1", "g2", "g0_ptr", "u", "u_ptr", "in_vr", "out_vr", "T", "count",
+                 "groups", "W", "idx3", "tmp", "tmp_flat", "tmp_rows",
+                 # input derivatives
+                 "Wd", "du", "du_ptr", "der_vr", "der_order", "n_der", "tmp_d",
+                 # consistent recording
+                 "rf_ptr", "rf_u", "rf_uptr")
 
-    def __init__(self, comp, md, path, held_points):
-        self.name = comp.name
-        self.comp = comp
-        self.md = md
+    def __init__(self, plan: UnitPlan, path: str):
+        self.plan = plan
+        self.name = plan.name
         self.path = path
         self.fmu = None
         self.instantiated = False
-        self.vars = {v.name: v for v in md.modelVariables}
         self.log = deque(maxlen=50)
-        self.ratio = int(comp.step_ratio)
-        self.interp = False
+        self.ratio, self.n_in, self.n_out = plan.ratio, plan.n_in, plan.n_out
+        self.interp, self.post_set, self.skip_pre = plan.interp, plan.post_set, plan.skip_pre
+        self.src_cols = plan.src_cols
         self.n_der = 0
-        self.held_points = held_points  # input -> evaluation point (annotations)
+        self.T = [None] * _HIST
+        self.count = 0
+
+    # static plan data, for messages and run information
+    comp = property(lambda self: self.plan.comp)
+    md = property(lambda self: self.plan.md)
+    in_names = property(lambda self: self.plan.in_names)
+    in_src = property(lambda self: self.plan.in_src)
+    out_names = property(lambda self: self.plan.out_names)
+    theta = property(lambda self: self.plan.theta)
+    dft = property(lambda self: self.plan.dft)
+    rf_names = property(lambda self: self.plan.rf_names)
+
+    def allocate(self, G: np.ndarray, U: np.ndarray, off: int, degree: int) -> None:
+        """Views of the exchange arrays ``G`` (history x outputs) and ``U``
+        (inputs, this unit's from ``off``), value references and the
+        weight buffers."""
+        dptr = ctypes.POINTER(ctypes.c_double)
+        p = self.plan
+        a, b = p.col0, p.col0 + p.n_out
+        self.g0, self.g1, self.g2 = G[0, a:b], G[1, a:b], G[2, a:b]
+        self.g0_ptr = self.g0.ctypes.data_as(dptr)
+        self.u = U[off:off + p.n_in]
+        self.u_ptr = self.u.ctypes.data_as(dptr)
+        var = p.md.variables
+        self.in_vr = (ctypes.c_uint * max(p.n_in, 1))(
+            *[var[n].value_reference for n in p.in_names])
+        self.out_vr = (ctypes.c_uint * max(p.n_out, 1))(
+            *[var[n].value_reference for n in p.out_names])
+        if p.interp:
+            # derivatives of orders 1..degree of every input, one call
+            self.n_der = degree * p.n_in
+            self.Wd = np.zeros((degree, _HIST, p.n_in))
+            self.tmp_d = np.zeros((_HIST, p.n_in))
+            self.du = np.zeros(self.n_der)
+            self.du_ptr = self.du.ctypes.data_as(dptr)
+            self.der_vr = (ctypes.c_uint * self.n_der)(*(list(self.in_vr[:p.n_in]) * degree))
+            self.der_order = (ctypes.c_int * self.n_der)(
+                *[d + 1 for d in range(degree) for _ in range(p.n_in)])
+        nGc = G.shape[1]
+        self.idx3 = np.concatenate([k * nGc + p.src_cols for k in range(_HIST)]) \
+            .astype(np.intp)
+        self.W = np.zeros((_HIST, p.n_in))
+        self.tmp = np.zeros((_HIST, p.n_in))
+        self.tmp_flat = self.tmp.reshape(-1)
+        self.tmp_rows = tuple(self.tmp)
+
+    def allocate_refresh(self, G_rec: np.ndarray) -> None:
+        """Buffers of the re-read at a recording point (into ``G_rec``)."""
+        dptr = ctypes.POINTER(ctypes.c_double)
+        p = self.plan
+        self.rf_ptr = G_rec[p.col0:p.col0 + p.n_out].ctypes.data_as(dptr)
+        self.rf_u = np.zeros(p.n_in)
+        self.rf_uptr = self.rf_u.ctypes.data_as(dptr)
+
+
+def _read_models(system) -> tuple[dict, dict]:
+    """Component name -> ModelDescription, and -> absolute FMU path (each
+    file read once); raises :class:`MasterError`."""
+    mds, sources, by_src = {}, {}, {}
+    for comp in system.components:
+        if comp.name in mds:
+            raise MasterError(f"duplicate component name {comp.name!r}")
+        src = os.path.abspath(os.fspath(comp.source))
+        if src not in by_src:
+            if not os.path.exists(src):
+                raise MasterError(f"component {comp.name!r}: FMU {src!r} not found")
+            try:
+                md = read_model_description(src)
+            except ModelDescriptionError as exc:
+                raise MasterError(f"component {comp.name!r}: cannot read {src!r}: "
+                                  f"{exc}") from None
+            if not md.co_simulation:
+                raise MasterError(f"component {comp.name!r}: {src!r} is not a "
+                                  "co-simulation FMU")
+            by_src[src] = md
+        mds[comp.name], sources[comp.name] = by_src[src], src
+    return mds, sources
 
 
 # ------------------------------------------------------------------ master
@@ -511,327 +424,68 @@ class Master:
         and failures"); False: as read after ``doStep`` (libcosim's
         observer values).
     """
-
     def __init__(self, system, step=None, start_time=None, stop_time=None,
                  algorithm=DEFAULT_ALGORITHM, extrapolation=DEFAULT_EXTRAPOLATION,
                  evaluation_point=None, outputs=None, output_interval=None, unzip_dir=None,
                  order=None, input_derivatives=True, consistent_outputs=True):
-        import fmpy
-
-        order_arg = order
-        exp = system.experiment
+        self._closed = True  # nothing to close until the FMUs are extracted
         self.system = system
-        self.h = float(exp.step if step is None else step)
-        self.t0 = float(exp.start if start_time is None else start_time)
-        t_end = float(exp.stop if stop_time is None else stop_time)
-        if not (math.isfinite(self.h) and self.h > 0):
-            raise MasterError(f"step = {self.h!r} s: allowed > 0")
-        if not (math.isfinite(self.t0) and math.isfinite(t_end)):
-            raise MasterError(f"start/stop time {self.t0!r}/{t_end!r} s: allowed finite")
-        if algorithm not in ALGORITHMS:
-            raise MasterError(f"algorithm = {algorithm!r}: allowed {', '.join(ALGORITHMS)}")
-        if extrapolation not in EXTRAPOLATIONS:
-            raise MasterError(f"extrapolation = {extrapolation!r}: allowed "
-                              f"{', '.join(EXTRAPOLATIONS)}")
-        self.algorithm, self.extrapolation = algorithm, extrapolation
-        self.degree = _DEGREE[extrapolation]
-        n = (t_end - self.t0) / self.h
-        self.n_steps = int(round(n))
-        if self.n_steps < 1 or abs(n - self.n_steps) > 1e-6 * max(1.0, n):
-            raise MasterError(f"stop_time - start_time = {t_end - self.t0!r} s must be a "
-                              f"positive multiple of the step {self.h!r} s")
-        self.t_end = self.t0 + self.n_steps * self.h
-
-        # -- model descriptions, extraction (once per FMU file)
+        mds, sources = _read_models(system)
+        plan = build_plan(system, mds, step=step, start_time=start_time,
+                          stop_time=stop_time, algorithm=algorithm,
+                          extrapolation=extrapolation, evaluation_point=evaluation_point,
+                          outputs=outputs, output_interval=output_interval, order=order,
+                          input_derivatives=input_derivatives,
+                          consistent_outputs=consistent_outputs)
+        self.plan: Plan = plan
+        self.h, self.t0, self.t_end, self.n_steps = plan.h, plan.t0, plan.t_end, plan.n_steps
+        self.algorithm, self.extrapolation = plan.algorithm, plan.extrapolation
+        self.degree, self.lcm, self.loops = plan.degree, plan.lcm, plan.loops
+        self.columns, self.rec_cols = plan.columns, plan.rec_cols
+        self.stride, self.output_interval = plan.stride, plan.output_interval
         self._own_dir = unzip_dir is None
         self._unzip_root = unzip_dir or tempfile.mkdtemp(prefix="shimmy-master-")
-        extracted = {}
-        self.units = []
-        names = set()
-        for comp in system.components:
-            if comp.name in names:
-                raise MasterError(f"duplicate component name {comp.name!r}")
-            names.add(comp.name)
-            src = os.path.abspath(os.fspath(comp.source))
-            if src not in extracted:
-                if not os.path.exists(src):
-                    raise MasterError(f"component {comp.name!r}: FMU {src!r} not found")
-                try:
-                    md = fmpy.read_model_description(src)
-                except Exception as exc:  # noqa: BLE001 - garbled FMU
-                    raise MasterError(f"component {comp.name!r}: cannot read {src!r}: "
-                                      f"{exc}") from None
-                if md.coSimulation is None:
-                    raise MasterError(f"component {comp.name!r}: {src!r} is not a "
-                                      "co-simulation FMU")
-                if os.path.isdir(src):
-                    folder = src
-                else:
-                    folder = fmpy.extract(src, os.path.join(self._unzip_root,
-                                                            f"fmu{len(extracted)}"))
-                extracted[src] = (md, folder, held_input_points(folder, md))
-            md, folder, points = extracted[src]
-            if not (isinstance(comp.step_ratio, (int, np.integer)) and comp.step_ratio >= 1):
-                raise MasterError(f"component {comp.name!r}: step_ratio = "
-                                  f"{comp.step_ratio!r}: allowed integer >= 1")
-            unit = _Unit(comp, md, folder, points)
-            for pname in comp.parameters:
-                v = unit.vars.get(pname)
-                if v is None or v.causality not in ("parameter", "input",
-                                                    "calculatedParameter") \
-                        and v.variability != "constant":
-                    raise MasterError(f"component {comp.name!r}: {pname!r} is not a "
-                                      "parameter or input of "
-                                      f"{md.modelName}")
-            self.units.append(unit)
+        self._closed = False
+        folders = self._extract(sources)
+        self.units = [_Unit(p, folders[sources[p.name]]) for p in plan.units]
         self.by_name = {u.name: u for u in self.units}
-        ratios = [u.ratio for u in self.units]
-        self.lcm = 1
-        for r in ratios:
-            self.lcm = self.lcm * r // math.gcd(self.lcm, r)
-        if self.n_steps % self.lcm:
-            raise MasterError(f"the run ({self.n_steps} steps) must be a multiple of every "
-                              f"macro step (step_ratio least common multiple {self.lcm})")
+        self.order = [self.by_name[n] for n in plan.order]
+        self.refresh = [self.by_name[n] for n in plan.refresh]
+        self._allocate()
+        self._wall = 0.0
 
-        # -- connections
-        inputs = {u.name: [] for u in self.units}
-        srcs = {u.name: [] for u in self.units}
-        seen = set()
-        for con in system.connections:
-            for inst, var, caus in ((con.start, con.start_var, "output"),
-                                    (con.end, con.end_var, "input")):
-                if inst not in self.by_name:
-                    raise MasterError(f"connection {con}: unknown component {inst!r}")
-                v = self.by_name[inst].vars.get(var)
-                if v is None:
-                    raise MasterError(f"connection {con}: {inst} has no variable {var!r}")
-                if v.causality != caus:
-                    raise MasterError(f"connection {con}: {inst}.{var} is a {v.causality}, "
-                                      f"not an {caus}")
-                if v.type != "Real":
-                    raise MasterError(f"connection {con}: {inst}.{var} is {v.type}; the "
-                                      "master couples Real variables only")
-            if (con.end, con.end_var) in seen:
-                raise MasterError(f"connection {con}: input {con.end}.{con.end_var} is "
-                                  "driven twice")
-            seen.add((con.end, con.end_var))
-            inputs[con.end].append(con.end_var)
-            srcs[con.end].append((con.start, con.start_var))
+    def _extract(self, sources):
+        """Absolute FMU path -> folder: each file extracted once (instances
+        of one file share the folder); an FMU folder is used as it is."""
+        import fmpy
 
-        # -- outputs gathered per unit: connected ones, then recorded ones
-        if outputs is None:
-            record = [f"{u.name}.{v.name}" for u in self.units for v in u.md.modelVariables
-                      if v.causality == "output" and v.type == "Real"]
-        else:
-            record = list(outputs)
-        gathered = {u.name: [] for u in self.units}
-        for con in system.connections:
-            if con.start_var not in gathered[con.start]:
-                gathered[con.start].append(con.start_var)
-        for full in record:
-            inst, _, var = full.partition(".")
-            u = self.by_name.get(inst)
-            v = u.vars.get(var) if u else None
-            if v is None or v.type != "Real":
-                raise MasterError(f"output {full!r}: no Real variable {var!r} in component "
-                                  f"{inst!r}")
-            if var not in gathered[inst]:
-                gathered[inst].append(var)
-        self.columns = record
+        folders = {}
+        for src in dict.fromkeys(sources.values()):
+            folders[src] = src if os.path.isdir(src) else fmpy.extract(
+                src, os.path.join(self._unzip_root, f"fmu{len(folders)}"))
+        return folders
 
-        # -- global arrays: G (history x outputs), U (inputs)
-        col = 0
-        for u in self.units:
-            u.out_names = gathered[u.name]
-            u.n_out = len(u.out_names)
-            u.col0 = col
-            col += u.n_out
-        self.nG = col
+    def _allocate(self):
+        """The exchange arrays G (history x outputs) and U (inputs), each
+        unit's views and buffers, and the recording arrays."""
+        self.nG = self.plan.n_cols
         self.G = np.zeros((_HIST, max(self.nG, 1)))
         self.g = self.G.reshape(-1)
-        colof = {(u.name, n): u.col0 + i for u in self.units for i, n in enumerate(u.out_names)}
-        self.rec_cols = np.array([colof[tuple(c.split(".", 1))] for c in record], dtype=np.intp)
-        self.U = np.zeros(max(sum(len(v) for v in inputs.values()), 1))
+        self.U = np.zeros(max(self.plan.n_inputs, 1))
         off = 0
-        dptr = ctypes.POINTER(ctypes.c_double)
         for u in self.units:
-            a, b = u.col0, u.col0 + u.n_out
-            u.g0, u.g1, u.g2 = self.G[0, a:b], self.G[1, a:b], self.G[2, a:b]
-            u.g0_ptr = u.g0.ctypes.data_as(dptr)
-            u.in_names = inputs[u.name]
-            u.in_src = srcs[u.name]
-            u.n_in = len(u.in_names)
-            u.u = self.U[off:off + u.n_in]
-            u.u_ptr = u.u.ctypes.data_as(dptr)
+            u.allocate(self.G, self.U, off, self.degree)
             off += u.n_in
-            vr_t = ctypes.c_uint * max(u.n_in, 1)
-            u.in_vr = vr_t(*[u.vars[n].valueReference for n in u.in_names])
-            vr_t = ctypes.c_uint * max(u.n_out, 1)
-            u.out_vr = vr_t(*[u.vars[n].valueReference for n in u.out_names])
-            u.src_cols = np.array([colof[s] for s in u.in_src], dtype=np.intp)
-            # evaluation point of each input: "instance.variable", then the
-            # instance, then the FMU's HeldInput annotation, then the default
-            u.interp = bool(input_derivatives and self.degree >= 1 and u.n_in
-                            and getattr(u.md.coSimulation, "canInterpolateInputs", False))
-            u.theta = []
-            for name in u.in_names:
-                if u.interp:
-                    if isinstance(evaluation_point, dict) and any(
-                            k in evaluation_point for k in (f"{u.name}.{name}", u.name)):
-                        raise MasterError(
-                            f"evaluation point of {u.name}.{name}: {u.md.modelName} "
-                            "interpolates its inputs (canInterpolateInputs); they are set at "
-                            "the step start with their derivatives (input_derivatives=False "
-                            "to hold them instead)")
-                    u.theta.append(0.0)
-                    continue
-                theta = _evaluation_point(evaluation_point, u, name)
-                if not (isinstance(theta, (int, float)) and 0.0 <= theta <= 1.0):
-                    raise MasterError(f"evaluation point of {u.name}.{name} = {theta!r}: "
-                                      "allowed 0..1")
-                u.theta.append(float(theta))
-            if u.interp:
-                # derivatives of orders 1..degree of every input, one call
-                u.n_der = self.degree * u.n_in
-                u.Wd = np.zeros((self.degree, _HIST, u.n_in))
-                u.tmp_d = np.zeros((_HIST, u.n_in))
-                u.du = np.zeros(u.n_der)
-                u.du_ptr = u.du.ctypes.data_as(dptr)
-                u.der_vr = (ctypes.c_uint * u.n_der)(*(list(u.in_vr[:u.n_in]) * self.degree))
-                u.der_order = (ctypes.c_int * u.n_der)(
-                    *[d + 1 for d in range(self.degree) for _ in range(u.n_in)])
-            # inputs grouped by (source unit, evaluation point)
-            groups = {}
-            for i, (s, _) in enumerate(u.in_src):
-                groups.setdefault((s, u.theta[i]), []).append(i)
-            u.groups = [(self.by_name[s], th, np.array(rows, dtype=np.intp),
-                         u.src_cols[np.array(rows, dtype=np.intp)])
-                        for (s, th), rows in groups.items()]
-            nGc = self.G.shape[1]
-            u.idx3 = np.concatenate([k * nGc + u.src_cols for k in range(_HIST)]) \
-                .astype(np.intp)
-            u.W = np.zeros((_HIST, u.n_in))
-            u.tmp = np.zeros((_HIST, u.n_in))
-            u.tmp_flat = u.tmp.reshape(-1)
-            u.tmp_rows = tuple(u.tmp)
-            u.T = [None] * _HIST
-            u.count = 0
-
-        # -- feedthrough graph
-        connected_out = {u.name: set() for u in self.units}
-        for con in system.connections:
-            connected_out[con.start].add(con.start_var)
-        deps = {}
         for u in self.units:
-            d = {}
-            for o in u.md.outputs:
-                d[o.variable.name] = {x.name for x in (o.dependencies or [])} \
-                    if o.dependencies is not None else None  # None: depends on all
-            deps[u.name] = d
-        edges = []
-        for u in self.units:
-            direct_inputs = set()
-            for o in connected_out[u.name]:
-                dd = deps[u.name].get(o, set())
-                direct_inputs |= set(u.in_names) if dd is None else dd
-            u.dft = bool(direct_inputs & set(u.in_names))
-            for name, (s, _) in zip(u.in_names, u.in_src):
-                if name in direct_inputs:
-                    edges.append((s, u.name))
-        order, loops = gauss_seidel_order([u.name for u in self.units], edges)
-        if order_override := order_arg:
-            if sorted(order_override) != sorted(order):
-                raise MasterError(f"order {order_override!r}: must list every component once")
-            order = list(order_override)
-        self.loops = loops
-        self.order = [self.by_name[n] for n in order] if algorithm == "gauss-seidel" \
-            else list(self.units)
-        pos = {u.name: i for i, u in enumerate(self.order)}
-        for u in self.units:
-            gs = algorithm == "gauss-seidel"
-            u.post_set = gs and u.dft and u.n_in > 0
-            # theta = 0 and every source stepped before: the pre-step values
-            # are the samples at t_n, which the post-step set already gave it.
-            u.skip_pre = (u.post_set and not any(u.theta) and self.lcm == 1
-                          and all(pos[s] < pos[u.name] for s, _ in u.in_src))
-
-        # -- consistent recording.  An output with direct feedthrough read
-        # after doStep reflects the inputs set before the step, not those at
-        # the recording time (Jacobi; Gauss-Seidel with a source later in
-        # the order, or without the post-step set because no connected
-        # output needs it).  At a recording point such an FMU gets the newest
-        # samples as inputs and its outputs are read again, into a copy of
-        # the exchange row: record only, the dynamics are not touched (the
-        # next step sets its own inputs before doStep; a skip_pre unit, which
-        # does not, gets its post-step inputs back in _record).  Only what a
-        # recorded direct output needs, in the order of the graph of direct
-        # outputs, so a refreshed output is read after those it depends on.
-        self.refresh = []
+            u.groups = [(self.by_name[s], th, rows, cols) for s, th, rows, cols in u.plan.groups]
         self.G_rec = np.zeros(max(self.nG, 1))
-        direct = {}  # unit -> its gathered outputs that depend on a connected input
-        for u in self.units:
-            connected = set(u.in_names)
-            direct[u.name] = {o for o in u.out_names
-                              if u.n_in and (deps[u.name].get(o, set()) is None
-                                             or deps[u.name].get(o, set()) & connected)}
-
-        def direct_sources(u, o):
-            """(source, var) of the connected inputs output o of u depends on."""
-            d = deps[u.name].get(o, set())
-            return [sv for name, sv in zip(u.in_names, u.in_src) if d is None or name in d]
-
-        # the direct outputs a recorded direct output depends on, transitively
-        needed = {(inst, var) for inst, var in (c.split(".", 1) for c in record)
-                  if var in direct[inst]}
-        todo = list(needed)
-        while todo:
-            inst, var = todo.pop()
-            for src, v in direct_sources(self.by_name[inst], var):
-                if v in direct[src] and (src, v) not in needed:
-                    needed.add((src, v))
-                    todo.append((src, v))
-        edges = sorted({(src, inst) for inst, var in needed
-                        for src, v in direct_sources(self.by_name[inst], var)
-                        if (src, v) in needed})
-        refresh_order, _ = gauss_seidel_order([u.name for u in self.units], edges)
-        changed = set()
-        for name in refresh_order:
-            u = self.by_name[name]
-            mine = {var for inst, var in needed if inst == name}
-            if not (consistent_outputs and mine):
-                continue
-            # read at t_n+1 with every input newest: a post-step set after all
-            # its sources stepped, at a single rate (with step ratios the set
-            # came at the start of its macro step)
-            as_read = (u.post_set and u.ratio == 1
-                       and all(pos[s] < pos[name] and self.by_name[s].ratio == 1
-                               for s, _ in u.in_src))
-            if as_read and not any(sv in changed for o in mine
-                                   for sv in direct_sources(u, o)):
-                continue
-            changed |= {(name, o) for o in direct[name]}
-            u.rf_ptr = self.G_rec[u.col0:u.col0 + u.n_out].ctypes.data_as(dptr)
-            u.rf_u = np.zeros(u.n_in)
-            u.rf_uptr = u.rf_u.ctypes.data_as(dptr)
-            u.rf_names = sorted(mine)
-            self.refresh.append(u)
-
-        # -- recording
-        macro = self.lcm * self.h
-        oi = macro if output_interval is None else float(output_interval)
-        k = oi / self.h
-        self.stride = int(round(k))
-        if not (math.isfinite(k) and self.stride >= 1 and abs(k - self.stride) < 1e-6 * k
-                and self.stride % self.lcm == 0):
-            raise MasterError(f"output_interval = {oi!r} s: allowed a positive multiple of "
-                              f"the macro step {macro!r} s")
-        self.output_interval = self.stride * self.h
+        for u in self.refresh:
+            u.allocate_refresh(self.G_rec)
         n_rows = self.n_steps // self.stride + 1
         self.rec_t = np.zeros(n_rows)
-        self.rec = np.zeros((n_rows, len(record)))
+        self.rec = np.zeros((n_rows, len(self.columns)))
         self.rows = 0
-        self._closed = False
-        self._wall = 0.0
+
 
     # ------------------------------------------------------------ public
     @property
@@ -932,7 +586,7 @@ class Master:
         addLoggerProxy(ctypes.byref(cb))
         u.callbacks = cb  # kept alive with the unit
         u.fmu = FMU2Slave(guid=u.md.guid, unzipDirectory=u.path,
-                          modelIdentifier=u.md.coSimulation.modelIdentifier,
+                          modelIdentifier=u.md.model_identifier,
                           instanceName=u.name)
         try:
             u.fmu.instantiate(loggingOn=True, callbacks=cb)
@@ -957,8 +611,8 @@ class Master:
         return st
 
     def _set_value(self, u, name, value):
-        v = u.vars[name]
-        vr = [v.valueReference]
+        v = u.md.variables[name]
+        vr = [v.value_reference]
         f = u.fmu
         what = f"{v.type} {name} = {value!r}"
         if v.type == "Real":

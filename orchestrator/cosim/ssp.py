@@ -28,8 +28,10 @@ its folder.  What is written is the dialect libcosim's SSP loader
   (seconds) becomes libcosim's step decimation factor (our ``step_ratio``).
 
 fmpy's ``fmpy.ssp`` ignores parameter bindings and ``DefaultExperiment``;
-:func:`read_system` reads both.  This module reads modelDescription.xml
-itself (zipfile + ElementTree) and never imports pythonfmu.
+:func:`read_system` reads both.  The FMUs' modelDescription.xml is read by
+:mod:`orchestrator.cosim.model_description`; :func:`validate_system` applies
+the rules the master applies (:mod:`orchestrator.cosim.plan`).  Nothing
+here imports pythonfmu.
 """
 
 from __future__ import annotations
@@ -45,6 +47,18 @@ from pathlib import Path
 from urllib.parse import quote, unquote, urlparse
 from xml.etree import ElementTree as ET
 
+from orchestrator.cosim.model_description import (
+    ModelDescriptionError,
+    Variable,
+    parse_value,
+    read_model_description,
+)
+from orchestrator.cosim.plan import (
+    binding_problems,
+    connection_problems,
+    python_type,
+    unset_input_problems,
+)
 from orchestrator.cosim.system import Component, Connection, Experiment, System
 
 __all__ = ["SspError", "Variable", "SspDocument", "NS", "write_ssd", "write_ssp",
@@ -77,100 +91,14 @@ def _q(prefix, tag):
 
 # --------------------------------------------------------------- FMU variables
 
-@dataclass(frozen=True)
-class Variable:
-    """One scalar variable of a modelDescription (FMI 2.0 defaults filled)."""
-
-    name: str
-    causality: str  # parameter, calculatedParameter, input, output, local, independent
-    variability: str  # constant, fixed, tunable, discrete, continuous
-    type: str  # Real, Integer, Boolean, String, Enumeration
-    start: object = None  # None when the modelDescription gives none
-    min: float = None
-    max: float = None
-
-
-_MD_CACHE = {}
-
-
 def model_variables(fmu):
-    """Variable name -> :class:`Variable` of an FMU file (or an extracted FMU
-    folder); raises :class:`SspError` if it has no readable
-    modelDescription.xml."""
-    fmu = Path(fmu)
+    """Variable name -> :class:`~orchestrator.cosim.model_description.Variable`
+    of an FMU file (or an extracted FMU folder); raises :class:`SspError` if
+    it has no readable modelDescription.xml."""
     try:
-        st = fmu.stat()
-    except OSError as exc:
-        raise SspError(f"{fmu}: {exc.strerror}") from None
-    key = (str(fmu.resolve()), st.st_mtime_ns, st.st_size)
-    if key in _MD_CACHE:
-        return _MD_CACHE[key]
-    try:
-        if fmu.is_dir():
-            xml = (fmu / "modelDescription.xml").read_bytes()
-        else:
-            with zipfile.ZipFile(fmu) as z:
-                xml = z.read("modelDescription.xml")
-        root = ET.fromstring(xml)
-    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError) as exc:
-        raise SspError(f"{fmu}: no readable modelDescription.xml ({exc})") from None
-    if root.tag != "fmiModelDescription" or root.find("ModelVariables") is None:
-        raise SspError(f"{fmu}: modelDescription.xml is not an FMI 2.0 model description")
-    out = {}
-    for sv in root.find("ModelVariables"):
-        if sv.tag != "ScalarVariable":
-            continue
-        tchild = next((c for c in sv if c.tag in TYPES + ("Enumeration",)), None)
-        if tchild is None or "name" not in sv.attrib:
-            continue
-        vtype = tchild.tag
-        start = tchild.get("start")
-        if start is not None:
-            try:
-                start = _parse_value(vtype, start)
-            except ValueError:
-                pass
-        out[sv.get("name")] = Variable(
-            sv.get("name"), sv.get("causality", "local"), sv.get("variability", "continuous"),
-            vtype, start, _float_or_none(tchild.get("min")), _float_or_none(tchild.get("max")))
-    _MD_CACHE[key] = out
-    return out
-
-
-def _float_or_none(text):
-    try:
-        return None if text is None else float(text)
-    except ValueError:
-        return None
-
-
-def _parse_value(vtype, text):
-    if vtype == "Real":
-        return float(text)
-    if vtype in ("Integer", "Enumeration"):
-        return int(text)
-    if vtype == "Boolean":
-        t = text.strip().lower()
-        if t in ("true", "1"):
-            return True
-        if t in ("false", "0"):
-            return False
-        raise ValueError(f"not a Boolean: {text!r}")
-    return text
-
-
-def _python_type(value):
-    if isinstance(value, bool):
-        return "Boolean"
-    if isinstance(value, int):
-        return "Integer"
-    if isinstance(value, float):
-        return "Real"
-    if isinstance(value, str):
-        return "String"
-    if hasattr(value, "dtype"):  # numpy scalar
-        return _python_type(value.item())
-    return type(value).__name__
+        return read_model_description(fmu).variables
+    except ModelDescriptionError as exc:
+        raise SspError(str(exc)) from None
 
 
 def _coerce(value, vtype):
@@ -178,7 +106,7 @@ def _coerce(value, vtype):
     unchanged (validation then reports the mismatch)."""
     if hasattr(value, "item") and not isinstance(value, (str, bytes)):
         value = value.item()
-    ptype = _python_type(value)
+    ptype = python_type(value)
     if vtype == "Real" and ptype == "Integer":
         return float(value)
     if vtype == "Integer" and ptype == "Real" and math.isfinite(value) \
@@ -237,7 +165,7 @@ def _ssd_bytes(system, sources):
             for pname, value in comp.parameters.items():
                 var = variables.get(pname)
                 value = _coerce(value, var.type) if var is not None else value
-                vtype = _python_type(value)
+                vtype = python_type(value)
                 if vtype not in TYPES:
                     raise SspError(f"component {comp.name!r}: parameter {pname!r}: cannot "
                                    f"write a value of type {vtype}")
@@ -463,7 +391,7 @@ def _read_parameter_set(pset, where):
                            f"expected ssv:Real, ssv:Integer, ssv:Boolean or ssv:String")
         vtype = _local(tel.tag)
         try:
-            value = _parse_value(vtype, _attr(tel, "value", f"{where}: parameter {name!r}"))
+            value = parse_value(vtype, _attr(tel, "value", f"{where}: parameter {name!r}"))
         except ValueError:
             raise SspError(f"{where}: parameter {name!r}: value {tel.get('value')!r} is not "
                            f"a valid {vtype}") from None
@@ -627,8 +555,8 @@ def validate_system(system, connectors=None, binding_types=None):
             tables[c.name] = None
             continue
         try:
-            tables[c.name] = model_variables(src)
-        except SspError as exc:
+            tables[c.name] = read_model_description(src)
+        except ModelDescriptionError as exc:
             problems.append(f"component {c.name!r}: {exc}")
             tables[c.name] = None
 
@@ -641,43 +569,16 @@ def validate_system(system, connectors=None, binding_types=None):
 
     # parameter bindings
     for c in system.components:
-        table = tables.get(c.name)
-        if table is None:
-            continue
-        fmu = Path(c.source).name
-        for pname, value in c.parameters.items():
-            at = f"parameter binding {c.name}.{pname}"
-            v = table.get(pname)
-            if v is None:
-                problems.append(f"{at}: unknown variable (not in {fmu})")
-                continue
-            if v.causality not in ("parameter", "input"):
-                problems.append(f"{at}: causality mismatch: the variable is {v.causality!r}; "
-                                f"a binding needs a parameter (or an input)")
-            elif v.variability == "constant":
-                problems.append(f"{at}: the variable is constant and cannot be set")
-            declared = (binding_types or {}).get((c.name, pname))
-            btype = declared or _python_type(value)
-            ok = btype == v.type or (declared is None and btype == "Integer"
-                                     and v.type == "Real") \
-                or (v.type == "Enumeration" and btype == "Integer")
-            if not ok:
-                problems.append(f"{at}: type mismatch: {btype} value for {v.type} "
-                                f"variable")
-            elif v.type in ("Real", "Integer") and not isinstance(value, bool):
-                x = float(value)
-                if not math.isfinite(x) and v.type == "Real":
-                    problems.append(f"{at}: value {x} is not finite")
-                elif (v.min is not None and x < v.min) or (v.max is not None and x > v.max):
-                    problems.append(f"{at}: value {value} is outside [{v.min}, {v.max}]")
+        if tables.get(c.name) is not None:
+            problems += binding_problems(c, tables[c.name], binding_types)
 
     # declared connectors (files only)
     for (elem, kname), (kind, ktype) in (connectors or {}).items():
-        table = tables.get(elem)
-        if table is None:
+        md = tables.get(elem)
+        if md is None:
             continue
         at = f"connector {elem}.{kname}"
-        v = table.get(kname)
+        v = md.variables.get(kname)
         if v is None:
             fmu = Path(system.component(elem).source).name
             problems.append(f"{at}: unknown variable (not in {fmu})")
@@ -691,66 +592,10 @@ def validate_system(system, connectors=None, binding_types=None):
         elif ktype != v.type:
             problems.append(f"{at}: type mismatch: declared {ktype}, the FMU says {v.type}")
 
-    # connections
-    seen = set()
-    driver = {}
-    for con in system.connections:
-        at = f"connection {con}"
-        if con in seen:
-            problems.append(f"{at}: duplicate connection")
-            continue
-        seen.add(con)
-        end = (con.end, con.end_var)
-        if end in driver:
-            problems.append(f"{at}: input {con.end}.{con.end_var} is already connected to "
-                            f"{driver[end][0]}.{driver[end][1]}")
-        else:
-            driver[end] = (con.start, con.start_var)
-        ends = []
-        for role, elem, var in (("start", con.start, con.start_var),
-                                ("end", con.end, con.end_var)):
-            if elem not in tables:
-                problems.append(f"{at}: unknown element {elem!r}")
-                ends.append(None)
-                continue
-            table = tables[elem]
-            if table is None:
-                ends.append(None)  # its FMU is missing: already reported
-                continue
-            v = table.get(var)
-            if v is None:
-                problems.append(f"{at}: unknown variable {elem}.{var} (not in "
-                                f"{Path(system.component(elem).source).name})")
-                ends.append(None)
-                continue
-            if connectors is not None and (elem, var) not in connectors:
-                problems.append(f"{at}: {elem}.{var} is not declared in the element's "
-                                f"ssd:Connectors")
-            if role == "start" and v.causality not in ("output", "calculatedParameter"):
-                problems.append(f"{at}: causality mismatch: start {elem}.{var} is "
-                                f"{v.causality!r}; it must be an output")
-            if role == "end":
-                if v.causality != "input":
-                    problems.append(f"{at}: causality mismatch: end {elem}.{var} is "
-                                    f"{v.causality!r}; it must be an input")
-                elif v.variability in ("constant", "fixed"):
-                    problems.append(f"{at}: end {elem}.{var} is {v.variability} and cannot "
-                                    f"be driven")
-            ends.append(v)
-        if ends[0] is not None and ends[1] is not None and ends[0].type != ends[1].type:
-            problems.append(f"{at}: type mismatch: {ends[0].type} {con.start}.{con.start_var}"
-                            f" -> {ends[1].type} {con.end}.{con.end_var}")
-
-    # inputs that nothing sets
-    for c in system.components:
-        table = tables.get(c.name)
-        if table is None:
-            continue
-        for v in table.values():
-            if v.causality == "input" and v.start is None and (c.name, v.name) not in driver \
-                    and v.name not in c.parameters:
-                problems.append(f"input {c.name}.{v.name}: not connected and has no start "
-                                f"value")
+    # connections, and inputs that nothing sets
+    found, driver = connection_problems(system, tables, connectors)
+    problems += found
+    problems += unset_input_problems(system, tables, driver)
     return problems
 
 

@@ -1,0 +1,116 @@
+"""The result of a co-simulation run and its files.
+
+:class:`Result` holds the recorded outputs (``time``, one column per
+``instance.variable``), whether the run completed, the :class:`Failure`
+that stopped it early, and the run information that becomes
+``summary.json``.  :func:`write_csv` writes the FMI cross-check CSV form
+(first column ``"time"``, then ``"instance.variable"``, ``%.17g``:
+round-trip exact); both files are written atomically (temporary file +
+``os.replace``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.cosim.files import atomic_write_text, jsonable
+
+__all__ = ["Failure", "Result", "write_csv"]
+
+
+@dataclass
+class Failure:
+    """Why a run stopped early."""
+
+    component: str
+    time: float
+    function: str
+    status: str
+    message: str
+    log: list = field(default_factory=list)
+
+    def __str__(self):
+        text = f"{self.component} failed in {self.function} at t = {self.time:.9g} s " \
+               f"(status {self.status})"
+        if self.message:
+            text += f": {self.message}"
+        return text
+
+    def as_dict(self):
+        return {"component": self.component, "time": self.time, "function": self.function,
+                "status": self.status, "message": self.message, "log": list(self.log)}
+
+
+@dataclass
+class Result:
+    """Recorded outputs of a run.
+
+    Attributes
+    ----------
+    time : ndarray
+        Recorded times [s].
+    columns : list of str
+        ``instance.variable`` of each recorded output.
+    data : ndarray, shape (len(time), len(columns))
+    complete : bool
+        False when the run stopped early (see ``failure``).
+    failure : Failure or None
+    info : dict
+        Scheme, step, order, wall time, ... (the content of summary.json).
+    """
+
+    time: np.ndarray
+    columns: list
+    data: np.ndarray
+    complete: bool
+    failure: Failure | None
+    info: dict
+
+    def __getitem__(self, name):
+        return self.data[:, self.columns.index(name)]
+
+    @property
+    def values(self):
+        """``instance.variable`` -> recorded array."""
+        return {c: self.data[:, j] for j, c in enumerate(self.columns)}
+
+    def summary(self, extra=None):
+        s = dict(self.info)
+        s.update({"complete": self.complete,
+                  "failure": self.failure.as_dict() if self.failure else None,
+                  "rows": int(len(self.time)), "columns": list(self.columns),
+                  "end_time": float(self.time[-1]) if len(self.time) else None})
+        if extra:
+            s.update(extra)
+        return s
+
+    def write(self, out_dir, extra=None, csv_name="results.csv",
+              summary_name="summary.json"):
+        """Write the CSV and ``summary.json`` into ``out_dir`` (atomically);
+        returns ``{"csv": path, "summary": path}``."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        csv_path = out_dir / csv_name
+        write_csv(csv_path, self.time, self.columns, self.data)
+        summ = self.summary(extra)
+        summ["csv"] = str(csv_path)
+        summ_path = out_dir / summary_name
+        atomic_write_text(summ_path, json.dumps(jsonable(summ), indent=2, allow_nan=False)
+                          + "\n")
+        return {"csv": str(csv_path), "summary": str(summ_path)}
+
+
+def write_csv(path, t, columns, data):
+    """CSV in the FMI cross-check form: ``"time","inst.var",...`` then one
+    row per time, ``%.17g`` (round-trip exact); written atomically."""
+    header = ",".join(['"time"'] + [f'"{c}"' for c in columns])
+    fmt = ",".join(["%.17g"] * (1 + len(columns)))
+    table = np.column_stack([np.asarray(t, float),
+                             np.asarray(data, float).reshape(len(t), len(columns))])
+    lines = [header]
+    lines.extend(fmt % tuple(row) for row in table.tolist())
+    return atomic_write_text(path, "\n".join(lines) + "\n")
