@@ -19,7 +19,8 @@ from fmpy.fmi2 import fmi2Error
 from fmpy.validation import validate_fmu
 from fmu_helpers import Session
 
-from fmus.steering.fmu import PARAMETER_FIELDS, VARIABLES, Steering
+from fmus.steering.fmu import Steering
+from fmus.steering.interface import PARAMETER_FIELDS, VARIABLES
 from fmus.steering.steering import (
     FEEDTHROUGH_STRUCTURE,
     OUTPUTS,
@@ -191,7 +192,7 @@ def test_model_description_dependencies_and_units(fmu):
     the wheel acceleration); the wheel's angle and rate are states only.
     Only the upper column's parameters are here: the gear's belong to the
     Suspension FMU."""
-    from fmus.suspension.fmu import GEAR_FIELDS
+    from fmus.suspension.interface import GEAR_FIELDS
 
     s = Session(fmu)
     try:
@@ -815,23 +816,18 @@ def test_physics_rejects_non_physical_parameters(bad):
 
 
 # ------------------------------------------------------------ packaging, data
-def test_defaults_equal_shipped_vehicle_file():
-    """The Steering's parameters start at the data set's [steering] values
-    with its ranges, and equal the physics' defaults; the [steering] keys
-    are split without overlap between this FMU (upper column) and the
-    Suspension (the gear below the torsion bar)."""
-    from fmus.suspension.fmu import GEAR_FIELDS
-    from fmus.suspension.vehicle import SCHEMA, default_vehicle, get
-    veh = default_vehicle()
+def test_steering_keys_split_between_the_two_fmus():
+    """The data set's [steering] keys are split without overlap between this
+    FMU (upper column) and the Suspension (the gear below the torsion bar);
+    the physics' own defaults (SteeringParameters()) are the FMU's start
+    values."""
+    from fmus.suspension.interface import GEAR_FIELDS
+    from fmus.suspension.vehicle import SCHEMA
     table = {v.name: v for v in VARIABLES}
     keys = {k for k in SCHEMA if k.startswith("steering.")}
     assert keys <= set(PARAMETER_FIELDS) | set(GEAR_FIELDS)
     assert not set(PARAMETER_FIELDS) & set(GEAR_FIELDS)
-    for key in keys & set(PARAMETER_FIELDS):
-        f = SCHEMA[key]
-        v = table[key]
-        assert v.start == get(veh, key), key
-        assert (v.min, v.max, v.exclusive_min) == (f.lo, f.hi, f.positive), key
+    assert keys & set(PARAMETER_FIELDS) <= set(table)
     defaults = SteeringParameters()
     for name, field in PARAMETER_FIELDS.items():
         assert table[name].start == getattr(defaults, field), name
@@ -839,12 +835,16 @@ def test_defaults_equal_shipped_vehicle_file():
 
 
 def test_shipped_code_is_self_contained():
-    """Physics: numpy/scipy only; the slave: the framework and this folder,
-    never the suspension package or python-control."""
+    """Physics: numpy/scipy only; the slave and its declarations: the
+    framework, this folder and the vehicle data set's declarations
+    (suspension.vehicle_vars, which reads the data set only), never the
+    suspension physics or python-control."""
     allowed = {"steering.py": ({"__future__", "math", "dataclasses", "numpy", "scipy"}, set()),
-               "fmu.py": ({"__future__", "numpy"}, {(2, "framework.slave"),
-                                                     (2, "framework.variables"),
-                                                     (1, "steering")})}
+               "fmu.py": ({"__future__", "numpy"}, {(2, "framework.slave"), (1, "interface"),
+                                                     (1, "steering")}),
+               "interface.py": ({"__future__"}, {(2, "framework.variables"),
+                                                 (2, "suspension.vehicle_vars"),
+                                                 (1, "steering")})}
     for fname, (absolute, relative) in allowed.items():
         for node in ast.walk(ast.parse((STEERING_DIR / fname).read_text())):
             if isinstance(node, ast.Import):
@@ -853,6 +853,12 @@ def test_shipped_code_is_self_contained():
                 assert node.module.split(".")[0] in absolute, (fname, node.module)
             elif isinstance(node, ast.ImportFrom):
                 assert (node.level, node.module) in relative, (fname, node.level, node.module)
+    # vehicle_vars reads the data set with the standard library only.
+    sus = STEERING_DIR.parent / "suspension"
+    for fname in ("vehicle_vars.py", "vehicle.py"):
+        for node in ast.walk(ast.parse((sus / fname).read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                assert node.module in ("framework.variables", "vehicle"), (fname, node.module)
 
 
 def test_readme_table_up_to_date():

@@ -12,7 +12,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_helpers import Session
 
-from fmus.suspension.fmu import GEAR_FIELDS, VARIABLES
+from fmus.suspension.interface import GEAR_FIELDS, VARIABLES
 from fmus.suspension.mcpherson import build_suspension
 from fmus.suspension.statespace import input_names, output_names, state_space_matrices
 from fmus.suspension.steering_gear import GearParameters, gear_ratio, with_steering_gear
@@ -87,20 +87,12 @@ def test_model_description_units_and_dependencies(fmu):
         s.close()
 
 
-def test_gear_defaults_equal_shipped_vehicle_file():
-    """The gear parameters start at the [steering] values of
-    default_vehicle.toml with the data set's ranges, and equal the physics'
-    own defaults (GearParameters())."""
-    from fmus.suspension.vehicle import get
+def test_gear_defaults():
+    """The gear physics' own defaults (GearParameters()) are the FMU's start
+    values, and the rack side's default is the shipped geometry (tie-rod
+    outer behind the wheel centre)."""
     veh = default_vehicle()
     table = {v.name: v for v in VARIABLES}
-    for key in GEAR_FIELDS:
-        if key == "steering.rack_behind_axle":
-            continue
-        f = SCHEMA[key]
-        assert table[key].start == get(veh, key), key
-        assert (table[key].min, table[key].max, table[key].exclusive_min) \
-            == (f.lo, f.hi, f.positive), key
     hp = veh["hardpoints"]
     assert table["steering.rack_behind_axle"].start == (hp["tie_rod_outer_m"][0]
                                                         < hp["wheel_centre_m"][0])

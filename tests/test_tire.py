@@ -1,6 +1,6 @@
 """Plain physics of the Tire FMU (fmus/tire/tire.py), no FMU involved:
-closed-form 2x2 exponential, linearize() structure and signs, defaults equal
-to the shipped vehicle file, README table up to date."""
+closed-form 2x2 exponential, linearize() structure and signs, the FMU's
+table against the physics' names, README table up to date."""
 
 import math
 
@@ -10,9 +10,9 @@ from scipy.linalg import expm
 
 from fmus.framework.build import FMUS_DIR
 from fmus.framework.docs import render
-from fmus.suspension.vehicle import SCHEMA, default_vehicle, get
 from fmus.tire import tire
-from fmus.tire.fmu import VARIABLES, Tire
+from fmus.tire.fmu import Tire
+from fmus.tire.interface import DEFAULTS, VARIABLES
 
 
 @pytest.mark.parametrize("a,r,b,h", [
@@ -32,53 +32,31 @@ def test_expm2_equals_scipy_expm(a, r, b, h):
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14 * np.abs(ref).max())
 
 
-def test_defaults_equal_the_shipped_vehicle_file():
-    """Every parameter named like a vehicle key defaults to that key's value
-    in fmus/suspension/default_vehicle.toml (the FMU cannot import it)."""
-    vehicle = default_vehicle()
-    checked = 0
-    for name, *_ in tire.PARAMETERS:
-        key, idx = name, None
-        if name.endswith("]"):
-            key, idx = name[:-3], int(name[-2]) - 1
-        if key in SCHEMA:
-            want = get(vehicle, key)
-            want = want[idx] if idx is not None else want
-            assert tire.DEFAULTS[name] == want, name
-            checked += 1
-    assert checked == 13
-    # The keys the brief names are all there.
-    for key in ("tire.vertical_stiffness_N_per_m", "tire.longitudinal_stiffness_N_per_m",
-                "tire.lateral_stiffness_N_per_m", "tire.vertical_damping_Ns_per_m",
-                "tire.unloaded_radius_m", "tire.rolling_radius_m", "tire.wheel_load_N",
-                "tire.longitudinal_slip_stiffness_N", "tire.cornering_stiffness_N_per_rad",
-                "tire.pneumatic_trail_m", "unbalance.radius_m", "parts.wheel.inertia_kgm2[2]",
-                "parts.tire.inertia_kgm2[2]"):
-        assert key in tire.DEFAULTS
-
-
 def test_fmu_variable_table_matches_physics_tables():
+    """The FMU declares exactly the physics' inputs, outputs and parameters;
+    ``side`` is an Integer in the FMU (1 = left, 2 = right: FMPy's SSP
+    master cannot set String parameters), the physics' String otherwise."""
     names = [v.name for v in VARIABLES]
     assert names == ([n for n, *_ in tire.INPUTS] + [n for n, *_ in tire.OUTPUTS]
-                     + [p[0] for p in tire.PARAMETERS])
-    starts = {v.name: v.start for v in VARIABLES if v.causality == "parameter"}
-    # ``side`` is an Integer in the FMU (1 = left, 2 = right: FMPy's SSP
-    # master cannot set String parameters), the physics' String otherwise.
-    assert starts.pop("side") == tire.SIDES.index(tire.DEFAULTS["side"]) + 1 == 1
-    assert starts == {k: v for k, v in tire.DEFAULTS.items() if k != "side"}
+                     + list(tire.PARAMETER_NAMES))
     side = next(v for v in VARIABLES if v.name == "side")
-    assert (side.kind, side.min, side.max) == ("Integer", 1, 2)
-    assert tire.SIDES == ("left", "right")
+    assert (side.kind, side.min, side.max, side.start) == ("Integer", 1, 2, 1)
+    assert DEFAULTS["side"] == "left" and tire.SIDES == ("left", "right")
     # The shipped case: 40 g on the left wheel, the right one balanced.
-    assert (tire.DEFAULTS["unbalance_mass_left"], tire.DEFAULTS["unbalance_mass_right"]) \
-        == (40.0, 0.0)
-    assert "unbalance_mass" not in starts
+    assert (DEFAULTS["unbalance_mass_left"], DEFAULTS["unbalance_mass_right"]) == (40.0, 0.0)
+
+
+def test_missing_parameter_is_an_error():
+    """The physics has no defaults of its own: a parameter left out is named."""
+    p = {k: v for k, v in DEFAULTS.items() if k != "tire.rolling_radius_m"}
+    with pytest.raises(tire.TireError, match="missing tire parameters: tire.rolling_radius_m"):
+        tire.linearize(p, 10.0)
 
 
 def test_direct_dependencies_equal_the_d_sparsity():
     """The declared feedthrough is the linear model's D pattern, with the
     unbalance inputs standing for speed and acceleration."""
-    lin = tire.linearize({}, 30.0)
+    lin = tire.linearize(DEFAULTS, 30.0)
     exo = set(tire.EXOGENOUS)
     for i, out in enumerate(lin.outputs):
         deps = set()
@@ -102,10 +80,10 @@ def test_linearize_steady_state_signs(side, s):
     gives an inward force C_alpha * toe, the aligning moment -t_p Fy, Mx
     = r_l Fy; a held x offset of a freely rolling wheel carries no force."""
     V = 120 / 3.6
-    lin = tire.linearize({"side": side}, V)
+    lin = tire.linearize({**DEFAULTS, "side": side}, V)
     G = lin.D - lin.C @ np.linalg.solve(lin.A, lin.B)
     O, I = lin.outputs.index, lin.inputs.index
-    p = tire.DEFAULTS
+    p = DEFAULTS
     r_l = (p["tire.unloaded_radius_m"]
            - p["tire.wheel_load_N"] / p["tire.vertical_stiffness_N_per_m"])
     fy = G[O("Fy"), I("toe")]
@@ -120,16 +98,16 @@ def test_linearize_steady_state_signs(side, s):
 
 
 def test_linearize_at_standstill_is_the_carcass():
-    lin = tire.linearize({"spin_mode": "locked"}, 0.0)
+    lin = tire.linearize({**DEFAULTS, "spin_mode": "locked"}, 0.0)
     assert lin.states == ("q", "y_c")
     assert np.all(np.isfinite(lin.A)) and np.all(lin.A == 0.0)
     O, I = lin.outputs.index, lin.inputs.index
-    assert lin.D[O("Fx"), I("x_wc")] == -tire.DEFAULTS["tire.longitudinal_stiffness_N_per_m"]
-    assert lin.D[O("Fy"), I("y_wc")] == -tire.DEFAULTS["tire.lateral_stiffness_N_per_m"]
-    free = tire.linearize({}, 0.0)
+    assert lin.D[O("Fx"), I("x_wc")] == -DEFAULTS["tire.longitudinal_stiffness_N_per_m"]
+    assert lin.D[O("Fy"), I("y_wc")] == -DEFAULTS["tire.lateral_stiffness_N_per_m"]
+    free = tire.linearize(DEFAULTS, 0.0)
     assert np.all(np.isfinite(free.A))
     w = np.sqrt(-np.linalg.eigvals(free.A[:2, :2]) ** 2)
-    p = tire.DEFAULTS
+    p = DEFAULTS
     r_l = (p["tire.unloaded_radius_m"]
            - p["tire.wheel_load_N"] / p["tire.vertical_stiffness_N_per_m"])
     J = p["parts.wheel.inertia_kgm2[2]"] + p["parts.tire.inertia_kgm2[2]"]
@@ -139,20 +117,20 @@ def test_linearize_at_standstill_is_the_carcass():
 
 def test_bad_parameters_in_linearize():
     with pytest.raises(tire.TireError, match="tire.lateral_stiffness_N_per_m"):
-        tire.linearize({"tire.lateral_stiffness_N_per_m": -1.0}, 10.0)
+        tire.linearize({**DEFAULTS, "tire.lateral_stiffness_N_per_m": -1.0}, 10.0)
     with pytest.raises(tire.TireError, match="side"):
-        tire.linearize({"side": "middle"}, 10.0)
+        tire.linearize({**DEFAULTS, "side": "middle"}, 10.0)
     with pytest.raises(tire.TireError, match="speed"):
-        tire.linearize({}, -1.0)
+        tire.linearize(DEFAULTS, -1.0)
     with pytest.raises(tire.TireError, match="loaded radius"):
-        tire.linearize({"tire.wheel_load_N": 2e5}, 10.0)
+        tire.linearize({**DEFAULTS, "tire.wheel_load_N": 2e5}, 10.0)
 
 
 def test_unbalance_excitation_closed_form():
     """40 g at 0.19 m, 120 km/h: |F| = m r (V/r_e)^2, at f = V / (2 pi r_e)."""
     V = 120 / 3.6
     t = np.linspace(0, 1, 1001)
-    e = tire.unbalance_excitation({"unbalance_mass_left": 40.0}, t, V)
+    e = tire.unbalance_excitation({**DEFAULTS, "unbalance_mass_left": 40.0}, t, V)
     F = 0.040 * 0.19 * (V / 0.313) ** 2
     # |F| from sin^2 + cos^2 of the same angle: round-off only.
     np.testing.assert_allclose(np.hypot(e["F_unb_x"], e["F_unb_z"]), F, rtol=1e-13)
@@ -171,11 +149,11 @@ def test_unbalance_mass_of_the_own_side(side, left_g, right_g, want_g):
     side is balanced)."""
     V = 100 / 3.6
     t = np.linspace(0, 0.5, 501)
-    par = {"side": side}
+    par = {**DEFAULTS, "side": side}
     if left_g is not None:
         par.update(unbalance_mass_left=left_g, unbalance_mass_right=right_g)
     e = tire.unbalance_excitation(par, t, V)
-    p = tire.DEFAULTS
+    p = DEFAULTS
     F = 1e-3 * want_g * p["unbalance.radius_m"] * (V / p["tire.rolling_radius_m"]) ** 2
     amp = np.hypot(e["F_unb_x"], e["F_unb_z"])
     if want_g == 0.0:
@@ -187,7 +165,7 @@ def test_unbalance_mass_of_the_own_side(side, left_g, right_g, want_g):
 def test_negative_unbalance_mass_is_rejected():
     for name in ("unbalance_mass_left", "unbalance_mass_right"):
         with pytest.raises(tire.TireError, match=f"{name} = -1.0 is out of range"):
-            tire.linearize({name: -1.0}, 10.0)
+            tire.linearize({**DEFAULTS, name: -1.0}, 10.0)
 
 
 def test_readme_table_is_up_to_date():

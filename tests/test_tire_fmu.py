@@ -10,8 +10,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_helpers import Session
 
+from fmus.tire.interface import DEFAULTS
 from fmus.tire.tire import (
-    DEFAULTS,
     DIRECT_DEPENDENCIES,
     EXOGENOUS,
     LINEAR_INPUTS,
@@ -329,7 +329,7 @@ def test_fmu_stepping_equals_linearized_model(fmu, side, spin, speed):
     u = {"z_road": 2e-3, "zdot_road": 0.05, "x_wc": 1e-3, "y_wc": -5e-4, "z_wc": 3e-4,
          "vz_wc": -0.02, "toe": 1.5e-3, "camber": -1e-3, "Fx_ext": 40.0}
     y = _run(fmu, h, n, {**u, "speed": speed}, {"side": SIDE[side], "spin_mode": spin})
-    params = {"side": side, "spin_mode": spin}
+    params = {**DEFAULTS, "side": side, "spin_mode": spin}
     lin = linearize(params, speed)
     sys = control.ss(lin.A, lin.B, lin.C, lin.D)
     T = np.arange(n + 1) * h

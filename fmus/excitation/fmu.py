@@ -7,21 +7,8 @@ communication point; no inputs.  This slave maps variables only.
 from __future__ import annotations
 
 from ..framework.slave import FmuInputError, TableSlave
-from ..framework.variables import Var
 from .excitation import PATTERNS, ExcitationError, Multisine
-
-VARIABLES = (
-    Var("F_left", "output", "N", "Force for the left tire's Fx_ext"),
-    Var("F_right", "output", "N", "Force for the right tire's Fx_ext"),
-    Var("pattern", "parameter", "1", "left, right, in_phase or anti_phase", start="anti_phase",
-        kind="String", choices=tuple(PATTERNS)),
-    Var("rms", "parameter", "N", "RMS of the signal", start=100.0, min=0.0),
-    Var("f_min", "parameter", "Hz", "Lowest line", start=1.0, min=0.0, exclusive_min=True),
-    Var("f_max", "parameter", "Hz", "Highest line", start=60.0, min=0.0, exclusive_min=True),
-    Var("period", "parameter", "s", "Period of the multisine (line spacing 1/period)",
-        start=4.096, min=0.0, exclusive_min=True),
-    Var("seed", "parameter", "1", "Phase seed", start=1, kind="Integer", min=0),
-)
+from .interface import VARIABLES
 
 
 class Excitation(TableSlave):

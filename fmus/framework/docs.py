@@ -33,12 +33,12 @@ def update(models=None):
     for model in models or SPECS:
         spec = SPECS[model]
         try:
-            cls = spec.slave_class()
+            variables = spec.variables()
         except ModuleNotFoundError:
             continue  # FMU not written yet
         path = FMUS_DIR / spec.folder / "README.md"
         old = path.read_text() if path.exists() else f"# {model} FMU\n"
-        new = render(old, cls.VARIABLES)
+        new = render(old, variables)
         if new != old:
             path.write_text(new)
             changed.append(str(path))

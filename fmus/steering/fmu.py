@@ -7,12 +7,13 @@ when the master sets the first and second derivatives of ``column_rate``
 
 The stiff rack-pinion-intermediate-shaft-column chain is in the Suspension
 FMU; this FMU sends it the torque of the torsion bar and the EPS motor.
-This slave maps FMI variables to the physics and nothing more.  It is
-self-contained: it ships only this folder and the framework and never
-imports the suspension package.  The parameter start values are the shipped
-vehicle data set's ``[steering]`` values, hard-coded here (a test checks
-them against ``fmus/suspension/default_vehicle.toml``); parameter names are
-the data-set keys, so one vehicle-file binding parameterizes every FMU.
+This slave maps FMI variables to the physics and nothing more.  It ships
+this folder, the framework and, of the suspension package, only the
+vehicle data set with its loader (never the suspension physics).  The
+variables are declared in
+:mod:`.interface`: the vehicle-data parameters come from the data set's
+schema and its shipped values (the FMU ships the vehicle loader and data
+for that), named by their data-set keys.
 """
 
 from __future__ import annotations
@@ -20,55 +21,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..framework.slave import FmuInputError, TableSlave
-from ..framework.variables import Var
-from .steering import (FEEDTHROUGH_STRUCTURE, INPUTS, OUTPUTS, SteeringIntegrator,
-                       SteeringParameterError, SteeringParameters)
-
-#: FMU parameter name -> SteeringParameters field (the upper column; the
-#: gear fields keep their defaults, unused by the upper column).
-PARAMETER_FIELDS = {
-    "steering.wheel_inertia_kgm2": "wheel_inertia",
-    "steering.torsion_bar_Nm_per_rad": "torsion_bar",
-    "steering.wheel_damping_Nms_per_rad": "wheel_damping",
-    "steering.eps_assist_gain": "eps_gain",
-    "steering.hand_stiffness_Nm_per_rad": "hand_stiffness",
-    "steering.hand_damping_Nms_per_rad": "hand_damping",
-    "steering.hand_inertia_kgm2": "hand_inertia",
-}
-
-_P = dict(causality="parameter")
-
-#: Where a master that holds the column inputs (sends no input derivatives)
-#: should sample them: the column then moves as ``column_angle +
-#: column_rate tau`` from the step start and, with the mid-step rate,
-#: reaches its end position to second order.
-EVALUATION_POINTS = {"column_angle": 0.0, "column_rate": 0.5}
-
-VARIABLES = (
-    tuple(Var(n, "input", u, d[0].upper() + d[1:], evaluation_point=EVALUATION_POINTS.get(n))
-          for n, u, d in INPUTS)
-    + tuple(Var(n, "output", u, d[0].upper() + d[1:]) for n, u, d in OUTPUTS)
-    + (
-        # Start values and ranges: default_vehicle.toml [steering] and the
-        # vehicle SCHEMA (fmus/suspension/vehicle.py), keys as named.
-        Var("steering.wheel_inertia_kgm2", unit="kg.m2", start=0.05, min=0.0, max=10.0,
-            exclusive_min=True, description="Steering-wheel inertia J_sw (estimate)", **_P),
-        Var("steering.torsion_bar_Nm_per_rad", unit="N.m/rad", start=100.0, min=0.0, max=1e6,
-            exclusive_min=True, description="Torsion-bar rate k_t (estimate)", **_P),
-        Var("steering.wheel_damping_Nms_per_rad", unit="N.m.s/rad", start=0.05, min=0.0,
-            max=1e3, description="Steering-wheel damping c_sw to the body (estimate)", **_P),
-        Var("steering.eps_assist_gain", unit="1", start=0.0, min=0.0, max=100.0,
-            description="Linear EPS: assist torque on the column = gain * torsion-bar torque "
-                        "(0 = off)", **_P),
-        # Driver hands (not in the vehicle data set): off by default.
-        Var("steering.hand_stiffness_Nm_per_rad", unit="N.m/rad", start=0.0, min=0.0, max=1e6,
-            description="Driver hand/arm stiffness k_h, wheel to body (0 = hands-off)", **_P),
-        Var("steering.hand_damping_Nms_per_rad", unit="N.m.s/rad", start=0.0, min=0.0, max=1e3,
-            description="Driver hand/arm damping c_h, wheel to body (0 = hands-off)", **_P),
-        Var("steering.hand_inertia_kgm2", unit="kg.m2", start=0.0, min=0.0, max=10.0,
-            description="Driver arm inertia J_h moving with the wheel (0 = hands-off)", **_P),
-    )
-)
+from .interface import PARAMETER_FIELDS, VARIABLES
+from .steering import FEEDTHROUGH_STRUCTURE, SteeringIntegrator, SteeringParameterError, \
+    SteeringParameters
 
 
 class Steering(TableSlave):

@@ -13,8 +13,9 @@ lower column and receives the column's angle and rate.
 
 Every numeric value of the vehicle data set that belongs to the suspension
 or the steering gear is a parameter (vectors as ``key[1]``, ``key[2]``,
-``key[3]``); the model is rebuilt from them at exitInitializationMode.
-This slave maps FMI variables to the physics modules and nothing more.
+``key[3]``; declared in :mod:`.interface`); the model is rebuilt from them
+at exitInitializationMode.  This slave maps FMI variables to the physics
+modules and nothing more.
 """
 
 from __future__ import annotations
@@ -25,70 +26,11 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..framework.slave import FmuInputError, TableSlave
-from ..framework.variables import Var
+from .interface import DEFAULT_VEHICLE, GEAR_FIELDS, VARIABLES
 from .mcpherson import build_suspension
-from .statespace import INPUTS, OUTPUTS, state_space_matrices
-from .steering_gear import (GEAR_INPUTS, GEAR_OUTPUTS, GearParameterError, GearParameters,
-                            with_steering_gear)
-from .vehicle import SCHEMA, VehicleError, default_vehicle, get, validate
-
-#: Data-set unit -> FMI unit name.
-FMI_UNIT = {"m": "m", "kg": "kg", "kg m^2": "kg.m2", "N/m": "N/m", "N m/rad": "N.m/rad",
-            "-": "1", "Hz": "Hz", "N s/m": "N.s/m", "N": "N", "N/rad": "N/rad",
-            "m/rev": "m/rev", "N m s/rad": "N.m.s/rad"}
-
-
-# Read once at import: an importer may delete the folder it extracted the
-# FMU to while the module stays cached in the process.
-_DEFAULT_VEHICLE = default_vehicle()
-
-
-def _parameter_vars():
-    default = _DEFAULT_VEHICLE
-    out = []
-    for key, f in SCHEMA.items():
-        # The upper column and the unbalance belong to other FMUs.
-        if f.kind == "str" or key.startswith("unbalance.") or (
-                key.startswith("steering.") and key not in GEAR_FIELDS):
-            continue
-        desc = f"{f.doc or key} [{f.unit}] ({f.source})" if f.source else key
-        common = dict(causality="parameter", unit=FMI_UNIT[f.unit], min=f.lo, max=f.hi,
-                      exclusive_min=f.positive)
-        if f.kind == "vec3":
-            for i, x in enumerate(get(default, key)):
-                out.append(Var(f"{key}[{i + 1}]", description=f"{desc}, component {i + 1}",
-                               start=float(x), **common))
-        else:
-            out.append(Var(key, description=desc, start=float(get(default, key)), **common))
-    return tuple(out)
-
-
-#: Gear parameter name -> GearParameters field (the data-set keys of the
-#: steering gear below the torsion bar; the rest of [steering] belongs to
-#: the Steering FMU).
-GEAR_FIELDS = {
-    "steering.column_inertia_kgm2": "column_inertia",
-    "steering.intermediate_shaft_Nm_per_rad": "intermediate_shaft",
-    "steering.c_factor_m_per_rev": "c_factor",
-    "steering.column_damping_Nms_per_rad": "column_damping",
-    "steering.rack_damping_Ns_per_m": "rack_damping",
-    "steering.rack_behind_axle": "rack_behind_axle",
-}
-
-_EQ13_INPUTS = tuple(x for x in INPUTS if x[0] != "F_rack")
-
-VARIABLES = (
-    tuple(Var(n, "input", u, d) for n, u, d in _EQ13_INPUTS + GEAR_INPUTS)
-    + tuple(Var(n, "output", u, d) for n, u, d in OUTPUTS + GEAR_OUTPUTS)
-    + _parameter_vars()
-    + (
-        # Geometry: tie-rod outer (x = -0.2 m) behind the wheel centre (x = 0)
-        # in default_vehicle.toml [hardpoints].
-        Var("steering.rack_behind_axle", "parameter", "1",
-            "Rack behind the front axle: a left turn (positive column angle) moves the rack "
-            "towards -y; false: towards +y", start=True, kind="Boolean"),
-    )
-)
+from .statespace import state_space_matrices
+from .steering_gear import GearParameterError, GearParameters, with_steering_gear
+from .vehicle import SCHEMA, VehicleError, get, validate
 
 
 class Suspension(TableSlave):
@@ -100,7 +42,7 @@ class Suspension(TableSlave):
     state_arrays = ("x",)
 
     def setup(self, params):
-        vehicle = copy.deepcopy(_DEFAULT_VEHICLE)
+        vehicle = copy.deepcopy(DEFAULT_VEHICLE)
         for key, f in SCHEMA.items():
             if f"{key}[1]" not in params and key not in params:
                 continue  # not a parameter of this FMU: shipped default

@@ -2,7 +2,7 @@
 
 One FMU, instantiated once per side (Integer parameter ``side``: 1 = left,
 2 = right, the one thing a user must set per instance; every other default
-is the shipped vehicle and main-job case).  Direct
+is the shipped vehicle and main-job case, see :mod:`.interface`).  Direct
 feedthrough (``FEEDTHROUGH = True``): forces are recomputed whenever an
 input is set, and ``ModelStructure/Outputs`` lists exactly the inputs each
 output depends on directly (:data:`.tire.DIRECT_DEPENDENCIES`).  Saved FMU
@@ -12,38 +12,8 @@ state: the variable values plus the internal state ``(q, omega, y_c, phi)``.
 from __future__ import annotations
 
 from ..framework.slave import FmuInputError, TableSlave
-from ..framework.variables import Var
-from .tire import (DIRECT_DEPENDENCIES, INPUTS, OUTPUTS, PARAMETERS, SIDES, SPIN_MODES,
-                   TireError, TireModel)
-
-_CHOICES = {"spin_mode": SPIN_MODES}
-
-
-def _parameter_vars():
-    out = []
-    for name, unit, start, lo, hi, excl, kind, doc in PARAMETERS:
-        if name == "side":
-            # An Integer, not the physics' String: FMI masters such as FMPy's
-            # SSP master cannot set String parameters.
-            out.append(Var(name, "parameter", unit,
-                           "Which wheel: 1 = left, 2 = right (sets the sign of toe, camber and "
-                           "couple terms, and which unbalance_mass_* applies)",
-                           start=1, kind="Integer", min=1, max=len(SIDES)))
-        elif kind == "String":
-            out.append(Var(name, "parameter", unit, doc, start=start, kind="String",
-                           choices=_CHOICES[name]))
-        else:
-            out.append(Var(name, "parameter", unit, doc, start=start, min=lo, max=hi,
-                           exclusive_min=excl))
-    return tuple(out)
-
-
-VARIABLES = (
-    tuple(Var(n, "input", u, d, min=0.0) if n == "speed" else Var(n, "input", u, d)
-          for n, u, d in INPUTS)
-    + tuple(Var(n, "output", u, d) for n, u, d in OUTPUTS)
-    + _parameter_vars()
-)
+from .interface import VARIABLES, physics_parameters
+from .tire import DIRECT_DEPENDENCIES, TireError, TireModel
 
 
 class Tire(TableSlave):
@@ -58,7 +28,7 @@ class Tire(TableSlave):
 
     def setup(self, params):
         try:
-            self.model = TireModel({**params, "side": SIDES[params["side"] - 1]})
+            self.model = TireModel(physics_parameters(params))
         except TireError as exc:
             raise FmuInputError(str(exc)) from None
         self.state = self.model.initial_state()

@@ -86,7 +86,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["PARAMETERS", "DEFAULTS", "INPUTS", "OUTPUTS", "EXOGENOUS", "LINEAR_OUTPUTS",
+__all__ = ["REAL_PARAMETERS", "PARAMETER_NAMES", "INPUTS", "OUTPUTS", "EXOGENOUS", "LINEAR_OUTPUTS",
            "DIRECT_DEPENDENCIES", "SIDES", "SPIN_MODES", "TireError", "TireModel", "LinearTire",
            "linearize", "expm2", "unbalance_excitation", "side_sign"]
 
@@ -99,80 +99,35 @@ class TireError(ValueError):
     """A parameter combination is not physical (names the variables)."""
 
 
-#: Parameters: (name, unit, default, min, max, exclusive_min, kind, description).
-#: Names equal to a vehicle data-set key take their default from the shipped
-#: ``fmus/suspension/default_vehicle.toml`` (the FMU must not import the
-#: suspension package, so the values are repeated here; a test checks that
-#: they equal the shipped file).
-PARAMETERS = (
-    ("side", "1", "left", None, None, False, "String",
-     "Which wheel: 'left' or 'right' (sets the sign of toe, camber and couple terms)"),
-    ("spin_mode", "1", "free", None, None, False, "String",
-     "'free': wheel spin degree of freedom on a free bearing (rolling); 'locked': spin held "
-     "at V / r_e (braked wheel at standstill, or a stiff drive)"),
-    # vehicle key tire.vertical_stiffness_N_per_m
-    ("tire.vertical_stiffness_N_per_m", "N/m", 433395.3283741453, 0.0, INF, True, "Real",
-     "Vertical tire stiffness k_z"),
-    # vehicle key tire.vertical_damping_Ns_per_m
-    ("tire.vertical_damping_Ns_per_m", "N.s/m", 200.0, 0.0, 1e6, False, "Real",
-     "Vertical tire damping c_z"),
-    # vehicle key tire.longitudinal_stiffness_N_per_m
-    ("tire.longitudinal_stiffness_N_per_m", "N/m", 150001.9958154391, 0.0, INF, True, "Real",
-     "Longitudinal carcass stiffness k_x (the standing tire's fore-aft stiffness)"),
-    # vehicle key tire.lateral_stiffness_N_per_m
-    ("tire.lateral_stiffness_N_per_m", "N/m", 100000.00000000144, 0.0, INF, True, "Real",
-     "Lateral carcass stiffness k_y (the standing tire's lateral stiffness)"),
-    # vehicle key tire.longitudinal_slip_stiffness_N
-    ("tire.longitudinal_slip_stiffness_N", "N", 115000.0, 0.0, INF, True, "Real",
-     "Longitudinal slip stiffness C_kappa = dFx/dkappa; relaxation length sigma_x = "
-     "C_kappa / k_x"),
-    # vehicle key tire.cornering_stiffness_N_per_rad
-    ("tire.cornering_stiffness_N_per_rad", "N/rad", 60000.0, 0.0, INF, True, "Real",
-     "Cornering stiffness C_alpha; relaxation length sigma_y = C_alpha / k_y"),
-    # vehicle key tire.pneumatic_trail_m
-    ("tire.pneumatic_trail_m", "m", 0.03, 0.0, 0.5, False, "Real",
-     "Pneumatic trail t_p: aligning moment Mz = -t_p Fy"),
-    # vehicle key tire.unloaded_radius_m
-    ("tire.unloaded_radius_m", "m", 0.3186, 0.0, 2.0, True, "Real",
-     "Unloaded radius r_0 (loaded radius r_l = r_0 - F_z0 / k_z: moment arm of Fx, Fy)"),
-    # vehicle key tire.rolling_radius_m
-    ("tire.rolling_radius_m", "m", 0.313, 0.0, 2.0, True, "Real",
-     "Effective rolling radius r_e: nominal wheel speed Omega_n = V / r_e"),
-    # vehicle key tire.wheel_load_N
-    ("tire.wheel_load_N", "N", 3100.0, 0.0, 1e6, True, "Real",
-     "Static wheel load F_z0 (loaded radius, Fz_total)"),
-    # vehicle key parts.wheel.inertia_kgm2[2]
-    ("parts.wheel.inertia_kgm2[2]", "kg.m2", 1.384, 0.0, INF, True, "Real",
-     "Rim spin inertia (about y); J = rim + tire"),
-    # vehicle key parts.tire.inertia_kgm2[2]
-    ("parts.tire.inertia_kgm2[2]", "kg.m2", 0.85, 0.0, INF, True, "Real",
-     "Tire spin inertia (about y); J = rim + tire"),
-    # vehicle key unbalance.radius_m
-    ("unbalance.radius_m", "m", 0.19, 0.0, 1.0, True, "Real",
-     "Radius r_u of the unbalance masses (balance-weight radius)"),
-    # A tire takes the static unbalance of its own side, so that one binding
-    # serves both instances and the defaults are the shipped case (40 g on
-    # the left wheel, the right one balanced).
-    ("unbalance_mass_left", "g", 40.0, 0.0, 10000.0, False, "Real",
-     "Static unbalance mass m_u [g] when this tire is on the left (side = 1)"),
-    ("unbalance_mass_right", "g", 0.0, 0.0, 10000.0, False, "Real",
-     "Static unbalance mass m_u [g] when this tire is on the right (side = 2)"),
-    ("unbalance_phase", "rad", 0.0, -INF, INF, False, "Real",
-     "Angle of the static unbalance at wheel angle 0, from the top, positive in the rolling "
-     "direction (towards the front)"),
-    ("couple_unbalance_mass", "g", 0.0, 0.0, 10000.0, False, "Real",
-     "Couple (dynamic) unbalance: mass in each rim plane, 180 deg apart [g]"),
-    ("couple_unbalance_spacing", "m", 0.2, 0.0, 2.0, False, "Real",
-     "Axial distance b of the two rim planes (estimate: 8 in rim)"),
-    ("couple_unbalance_phase", "rad", 0.0, -INF, INF, False, "Real",
-     "Angle of the outboard couple mass at wheel angle 0 (same convention as unbalance_phase)"),
-    ("rfv_amplitude", "N", 0.0, 0.0, 1e5, False, "Real",
-     "First-order radial force variation amplitude A (vertical force at the patch)"),
-    ("rfv_phase", "rad", 0.0, -INF, INF, False, "Real",
-     "Phase of the radial force variation: F_rfv = A cos(wheel_angle + rfv_phase)"),
-)
-
-DEFAULTS = {p[0]: p[2] for p in PARAMETERS}
+#: Real parameters the model reads and the lower bound each must respect:
+#: name -> (bound, exclusive).  The FMU declares them with units, ranges and
+#: start values in :mod:`.interface` (vehicle data from the data set).
+REAL_PARAMETERS = {
+    "tire.vertical_stiffness_N_per_m": (0.0, True),
+    "tire.vertical_damping_Ns_per_m": (0.0, False),
+    "tire.longitudinal_stiffness_N_per_m": (0.0, True),
+    "tire.lateral_stiffness_N_per_m": (0.0, True),
+    "tire.longitudinal_slip_stiffness_N": (0.0, True),
+    "tire.cornering_stiffness_N_per_rad": (0.0, True),
+    "tire.pneumatic_trail_m": (0.0, False),
+    "tire.unloaded_radius_m": (0.0, True),
+    "tire.rolling_radius_m": (0.0, True),
+    "tire.wheel_load_N": (0.0, True),
+    "parts.wheel.inertia_kgm2[2]": (0.0, True),
+    "parts.tire.inertia_kgm2[2]": (0.0, True),
+    "unbalance.radius_m": (0.0, True),
+    "unbalance_mass_left": (0.0, False),
+    "unbalance_mass_right": (0.0, False),
+    "unbalance_phase": (-INF, False),
+    "couple_unbalance_mass": (0.0, False),
+    "couple_unbalance_spacing": (0.0, False),
+    "couple_unbalance_phase": (-INF, False),
+    "rfv_amplitude": (0.0, False),
+    "rfv_phase": (-INF, False),
+}
+#: Every parameter of :class:`TireModel`: ``side`` (``"left"``,
+#: ``"right"``), ``spin_mode`` (:data:`SPIN_MODES`) and the Real ones.
+PARAMETER_NAMES = ("side", "spin_mode", *REAL_PARAMETERS)
 
 #: Inputs: (name, unit, description).
 INPUTS = (
@@ -288,12 +243,16 @@ def expm2(a, r, b, h):
 @dataclass
 class TireModel:
     """Tire physics for one side; ``params`` maps every name of
-    :data:`PARAMETERS` to its value (missing ones take :data:`DEFAULTS`)."""
+    :data:`PARAMETER_NAMES` to its value (other names are ignored; the
+    shipped values are :data:`.interface.DEFAULTS`)."""
 
     params: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        p = {**DEFAULTS, **self.params}
+        p = dict(self.params)
+        missing = [n for n in PARAMETER_NAMES if n not in p]
+        if missing:
+            raise TireError(f"missing tire parameters: {', '.join(missing)}")
         self.params = p
         self.side = p["side"]
         self.s = side_sign(self.side)
@@ -301,12 +260,11 @@ class TireModel:
             raise TireError(f"spin_mode = {p['spin_mode']!r} is not allowed: one of "
                             "'free', 'locked'")
         self.free = p["spin_mode"] == "free"
-        for name, _u, _d, lo, _hi, excl, kind, _doc in PARAMETERS:
-            if kind == "Real":
-                x = float(p[name])
-                if not math.isfinite(x) or (x <= lo if excl else x < lo):
-                    raise TireError(f"{name} = {x!r} is out of range: allowed "
-                                    f"{'(' if excl else '['}{lo:g}, ...]")
+        for name, (lo, excl) in REAL_PARAMETERS.items():
+            x = float(p[name])
+            if not math.isfinite(x) or (x <= lo if excl else x < lo):
+                raise TireError(f"{name} = {x!r} is out of range: allowed "
+                                f"{'(' if excl else '['}{lo:g}, ...]")
         self.kz = float(p["tire.vertical_stiffness_N_per_m"])
         self.cz = float(p["tire.vertical_damping_Ns_per_m"])
         self.kx = float(p["tire.longitudinal_stiffness_N_per_m"])
@@ -338,20 +296,22 @@ class TireModel:
     def initial_state():
         return (0.0, 0.0, 0.0, 0.0)
 
-    def unbalance(self, phi, speed, acceleration):
+    def unbalance(self, phi, speed, acceleration, sin=np.sin, cos=np.cos):
         """``(F_unb_x, F_unb_z, M_unb_x, M_unb_z, F_rfv)`` at wheel angle
-        ``phi`` (scalars or numpy arrays)."""
+        ``phi`` [rad], speed [m/s] and acceleration [m/s2] (scalars or numpy
+        arrays; the FMU passes ``math.sin``, ``math.cos`` for plain floats,
+        numpy's per-call cost dominating at one value)."""
         w2 = (speed / self.r_e) ** 2
         al = acceleration / self.r_e
         th = phi + self.ph_u
-        sn, cs = np.sin(th), np.cos(th)
+        sn, cs = sin(th), cos(th)
         fx = self.mr * (w2 * sn - al * cs)
         fz = self.mr * (w2 * cs + al * sn)
         tc = phi + self.ph_c
-        sc, cc = np.sin(tc), np.cos(tc)
+        sc, cc = sin(tc), cos(tc)
         mx = self.mcrb * (w2 * cc + al * sc)
         mz = self.mcrb * (al * cc - w2 * sc)
-        frv = self.rfv * np.cos(phi + self.ph_r)
+        frv = self.rfv * cos(phi + self.ph_r)
         return fx, fz, mx, mz, frv
 
     def outputs(self, state, u):
@@ -361,18 +321,8 @@ class TireModel:
         fy = self.ky * (yc - u["y_wc"] + self.s * self.r_l * u["camber"])
         fz = (self.kz * (u["z_road"] - u["z_wc"])
               + self.cz * (u["zdot_road"] - u["vz_wc"]))
-        V, acc = u["speed"], u["acceleration"]
-        w2 = (V / self.r_e) ** 2
-        al = acc / self.r_e
-        th = phi + self.ph_u
-        sn, cs = math.sin(th), math.cos(th)
-        fux = self.mr * (w2 * sn - al * cs)
-        fuz = self.mr * (w2 * cs + al * sn)
-        tc = phi + self.ph_c
-        sc, cc = math.sin(tc), math.cos(tc)
-        mux = self.mcrb * (w2 * cc + al * sc)
-        muz = self.mcrb * (al * cc - w2 * sc)
-        frv = self.rfv * math.cos(phi + self.ph_r)
+        fux, fuz, mux, muz, frv = self.unbalance(phi, u["speed"], u["acceleration"],
+                                                 math.sin, math.cos)
         Fz = fz + fuz + frv
         return {
             "Fx": self.kx * defl_x + fux + u["Fx_ext"],
@@ -432,14 +382,14 @@ class LinearTire:
     side: str
 
 
-def linearize(params=None, speed=0.0):
+def linearize(params: dict, speed: float = 0.0) -> "LinearTire":
     """The tire as a continuous linear state space at constant ``speed`` [m/s].
 
     Parameters
     ----------
-    params : dict, optional
-        Parameter name -> value (names of :data:`PARAMETERS`; missing ones
-        take :data:`DEFAULTS`).  ``side`` sets the mirror signs;
+    params : dict
+        Parameter name -> value, every name of :data:`PARAMETER_NAMES`
+        (:data:`.interface.DEFAULTS`: the shipped ones).  ``side`` sets the mirror signs;
         ``spin_mode = "locked"`` drops the spin state.
     speed : float
         Vehicle speed ``V >= 0``; ``0`` is allowed (pure carcass springs).
@@ -459,7 +409,7 @@ def linearize(params=None, speed=0.0):
     speed = float(speed)
     if not (math.isfinite(speed) and speed >= 0.0):
         raise TireError(f"speed = {speed!r} is out of range: allowed [0, inf) m/s")
-    m = TireModel(dict(params or {}))
+    m = TireModel(dict(params))
     states = ("q", "omega", "y_c") if m.free else ("q", "y_c")
     ins, outs = LINEAR_INPUTS, LINEAR_OUTPUTS
     n = len(states)
@@ -503,7 +453,7 @@ def unbalance_excitation(params, t, speed, acceleration=0.0):
     Returns a dict ``wheel_angle, F_unb_x, F_unb_z, M_unb_x, M_unb_z, F_rfv``
     of numpy arrays.
     """
-    m = TireModel(dict(params or {}))
+    m = TireModel(dict(params))
     t = np.asarray(t, dtype=float)
     V = speed + acceleration * t
     phi = (speed * t + 0.5 * acceleration * t * t) / m.r_e

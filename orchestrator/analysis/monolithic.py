@@ -37,8 +37,8 @@ import warnings
 import numpy as np
 
 from fmus.steering import steering as steering_physics
-from fmus.steering.fmu import PARAMETER_FIELDS
-from fmus.suspension.fmu import GEAR_FIELDS
+from fmus.steering.interface import PARAMETER_FIELDS
+from fmus.suspension.interface import GEAR_FIELDS
 from fmus.suspension.mcpherson import build_suspension
 from fmus.suspension.statespace import state_space_matrices
 from fmus.suspension.steering_gear import GearParameters, with_steering_gear

@@ -199,8 +199,8 @@ def _steering_params(vehicle, case):
     FMU's parameters, the gear below the torsion bar from the
     Suspension's."""
     from fmus.steering import steering as steering_physics
-    from fmus.steering.fmu import PARAMETER_FIELDS
-    from fmus.suspension.fmu import GEAR_FIELDS
+    from fmus.steering.interface import PARAMETER_FIELDS
+    from fmus.suspension.interface import GEAR_FIELDS
     from orchestrator.shimmy.parameters import component_parameters
 
     sp = component_parameters("Steering", vehicle, case.get("steering", {}))

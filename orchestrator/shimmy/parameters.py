@@ -41,7 +41,7 @@ def component_parameters(model, vehicle=None, overrides=None):
     the co-simulation's parameters."""
     from fmus.framework.build import SPECS
 
-    variables = SPECS[model].slave_class().VARIABLES
+    variables = SPECS[model].variables()
     table = {v.name: v for v in variables if v.causality == "parameter"}
     params = {n: v.start for n, v in table.items()}
     if vehicle is not None:

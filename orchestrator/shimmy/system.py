@@ -111,7 +111,7 @@ def shimmy_system(fmu_paths, vehicle=None, case=None, experiment=None):
     case = case_parameters() if case is None else case
     comps = []
     for inst in SHIMMY_INSTANCES:
-        variables = SPECS[models[inst]].slave_class().VARIABLES
+        variables = SPECS[models[inst]].variables()
         params = {}
         if vehicle is not None:
             params.update(vehicle_parameters(vehicle, variables))
