@@ -166,11 +166,11 @@ def _plots(out_dir, t, cols, data, metrics, title):
 # --------------------------------------------------------------------- run
 def shimmy_outputs(system):
     """The recorded outputs of the shipped system."""
-    import fmpy
+    from orchestrator.cosim.model_description import read_model_description
 
     sus = system.component("suspension").source
-    md = fmpy.read_model_description(str(sus))
-    sus_out = [v.name for v in md.modelVariables if v.causality == "output"]
+    md = read_model_description(sus)
+    sus_out = [v.name for v in md.variables.values() if v.causality == "output"]
     return ([f"steering.{o}" for o in _STEERING] + [f"suspension.{o}" for o in sus_out]
             + [f"tire_{s}.{o}" for s in ("left", "right") for o in _TIRE])
 
