@@ -1,4 +1,4 @@
-"""Benchmark suite (issue 4): co-simulation speed against the targets, vs
+"""Benchmark suite: co-simulation speed against the targets, vs
 libcosim and vs the monolithic model, FMI call overhead, study throughput.
 
 Run::
@@ -23,19 +23,21 @@ fmu_init
     the FMU's Python package into the process -- reported apart) [reported].
 call_floor
     One FMI call of each kind on the Road FMU with nothing to do
-    (``fmi2GetReal`` of 0 variables, ``fmi2SetReal`` of 0 variables): the cost
-    of crossing pythonfmu's C++/Python boundary, the floor of every FMU call.
+    (``fmi2GetReal`` of 0 variables, ``fmi2SetReal`` of 0 variables): the
+    floor of a get or set, which the native loader answers in C (no Python).
 cosim
     The shipped shimmy system (5 FMU instances), default scheme
     (Gauss-Seidel + quadratic extrapolation), 10 s at 1 ms, recording every
     output; real-time factor = simulated / wall time of ``Master.run()``
-    (instantiation and initialization included) [>= 25, one core].
+    (instantiation and initialization included) [>= 25, one core]; the same
+    wall time per step [<= 120 us/step].
 overhead
     The same run with timing wrappers around the three per-step FMI calls
     (set/get/doStep through fmpy's ctypes functions): master overhead = (loop
     wall time - time inside the FMU calls) / loop wall time, with the
-    wrappers' own cost (calibrated on a no-op) removed; also the master loop
-    alone with every FMU call replaced by a no-op [<= 25 %].
+    wrappers' own cost (calibrated on a no-op) removed [<= 25 %]; the time
+    inside the five FMUs' calls per step [<= 60 us/step]; and the floor: the
+    master loop alone with every FMU call replaced by a no-op.
 libcosim
     The same SSP (``write_ssp``) in libcosim (libcosimpy, log level warning)
     and in our master with the scheme libcosim implements (plain Jacobi,
@@ -524,13 +526,15 @@ def build_rows(r):
     if "call_floor" in r:
         d = r["call_floor"]
         row("call_floor", "empty fmi2GetReal", d["getReal_0_us"], "us", "reported", None,
-            "pythonfmu C++/Python boundary")
+            "answered by the native loader in C (no Python)")
         row("call_floor", "empty fmi2SetReal", d["setReal_0_us"], "us", "reported", None, "")
     if "cosim" in r:
         d = r["cosim"]
         row("cosim", "real-time factor", d["real_time_factor"], "x", ">= 25",
             d["real_time_factor"] >= 25, f"{d['per_step_us']:.0f} us/step, "
             f"{d['stop_time_s']:g} s at 1 ms")
+        row("cosim", "whole co-simulation", d["per_step_us"], "us/step", "<= 120",
+            d["per_step_us"] <= 120, "Master.run() at 1 ms, initialization included")
     if "overhead" in r:
         d = r["overhead"]
         row("overhead", "master overhead", 100 * d["overhead_fraction"], "%", "<= 25",
@@ -538,6 +542,11 @@ def build_rows(r):
             f"{d['fmi_calls_per_step']:.0f} calls/step, inside FMUs "
             f"{d['inside_fmu_per_step_us']:.0f} us/step; no-op FMUs: "
             f"{d['null_fmu_loop_per_step_us']:.0f} us/step")
+        row("overhead", "five FMUs", d["inside_fmu_per_step_us"], "us/step", "<= 60",
+            d["inside_fmu_per_step_us"] <= 60, "time inside the FMI calls (set, get, doStep) "
+            "of the 5 instances")
+        row("overhead", "floor: no-op FMUs", d["null_fmu_loop_per_step_us"], "us/step",
+            "reported", None, "the same master loop, every FMU call a no-op")
     if "libcosim" in r:
         d = r["libcosim"]
         row("libcosim", "ours vs libcosim", d["speedup_ours_vs_libcosim"], "x faster", ">= 5",

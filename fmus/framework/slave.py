@@ -21,13 +21,27 @@ name.  A bad value (NaN, out of range, unknown choice) or a failure in the
 physics makes the FMI call return fmi2Error with a log message naming the
 variable, its value and the allowed range; the host never sees a crash.
 
-Performance: ``get_real`` and ``set_real`` are overridden with a fast path
-(value reference -> name tables built once; one dict operation and one
-range comparison per value) in front of pythonfmu's per-variable
+Value arrays: every Real value also has a slot in ``self.real`` and every
+Integer and Boolean (0/1) one in ``self.ints`` (numpy arrays, value
+reference -> position in ``self._pos``).  With the native loader these are
+views of arrays the loader owns: it answers fmi2GetReal/Integer/Boolean
+from them and sets inputs in them itself (with :meth:`Var.check`'s range
+check and message), so those calls never enter Python.  The slave keeps the
+two sides consistent: when one of its entry points starts it copies the
+inputs from the arrays into ``self.values`` (:meth:`_pull`), and when it
+returns it writes back what it computed (outputs and locals after a step,
+everything after any other call: :meth:`_push`).  ``_stale`` (FEEDTHROUGH:
+inputs set since the outputs were computed), ``initialized`` and
+``terminated`` are flags shared with the loader: a set in C marks the
+outputs stale, and the loader then passes the next get to the slave, which
+recomputes them first.
+
+Without the loader, ``get_real`` and ``set_real`` are overridden with a
+fast path (value reference -> name tables built once; one dict operation
+and one range comparison per value) in front of pythonfmu's per-variable
 getter/setter lambdas, which remain the path for anything unusual (a bad
 value, a parameter, an unknown reference), so errors and their messages are
-unchanged.  What remains per FMI call is pythonfmu's C++/Python boundary
-(a few microseconds; see ``benchmarks/run.py``).
+unchanged.
 
 Host safety (FMI 2.0: a caller's mistake is fmi2Error, never fmi2Fatal).
 pythonfmu 0.7 turns any Python exception into fmi2Fatal and releases the

@@ -25,7 +25,10 @@
  *      file://localhost/path or other %XX escapes).
  *
  *   5. implements fmi2SetRealInputDerivatives, which pythonfmu lacks (see
- *      "Input derivatives" below).
+ *      "Input derivatives" below);
+ *   6. keeps the Real, Integer and Boolean values in arrays of its own and
+ *      answers gets and input sets from them without entering Python (see
+ *      "Variable values in C").
  *
  * pythonfmu's re-instantiation refcount bug (findClass Py_DECREFs the
  * borrowed module dict) is worked around in the slave script written by
@@ -577,8 +580,10 @@ __attribute__((visibility("default"))) int shimmy_fmu_input_derivative(
  *   - FMU states must be ones this loader handed out and not yet freed;
  *     serialized states carry a header (magic, model, length, checksum)
  *     that fmi2DeSerializeFMUstate verifies.
- * Everything that needs the model (ranges, time, state contents) is checked
- * by the Python slave (fmus/framework/slave.py), which reports through
+ * Ranges of inputs set here are checked here too (see "Variable values in
+ * C"); everything else that needs the model (parameters, time, state
+ * contents) is checked by the Python slave (fmus/framework/slave.py), which
+ * reports through
  * shimmy_fmu_report_error(). If pythonfmu still returns fmi2Fatal (an
  * exception the slave did not catch: a bug), the instance is marked dead:
  * later calls on it return fmi2Error without reaching pythonfmu, and
