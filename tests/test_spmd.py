@@ -164,10 +164,11 @@ def test_force_cases_compliance(result):
 
 
 def test_table_and_plots(result, tmp_path):
-    text = spmd.format_table(result)
+    from orchestrator.report.spmd import format_table, write_plots
+    text = format_table(result)
     assert "parallel_travel" in text and "aligning_torque" in text
     one = {**result, "cases": {"parallel_travel": result["cases"]["parallel_travel"]}}
-    paths = spmd.write_plots(one, tmp_path / "png")
+    paths = write_plots(one, tmp_path / "png")
     assert [os.path.basename(p) for p in paths] == ["spmd_parallel_travel.png"]
     with open(paths[0], "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"

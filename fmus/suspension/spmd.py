@@ -52,10 +52,7 @@ Units: SI inside ([m], [rad], [N], [N m]); the result curves use [mm],
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -68,7 +65,7 @@ from .multibody import ContactSpring, Configuration, Model, PointLoad
 __all__ = [
     "SpmdError", "ConvergenceError", "LoadPath", "solve_incremental", "solve_exact",
     "design_pad_wrench", "case_loads", "spmd_model", "linear_wheel_rate", "LOAD_CASES",
-    "spmd_analysis", "format_table", "write_plots", "to_json", "configuration_error",
+    "spmd_analysis", "configuration_error", "side_load", "TRAVEL_CASES", "SIDES",
 ]
 
 
@@ -506,7 +503,7 @@ LOAD_CASES = {
     "aligning_torque": ("moment about the vertical at both contact patches, same "
                         "sense (+z = steering left)", "Mz", "N m"),
 }
-_TRAVEL_CASES = ("parallel_travel", "opposite_travel")
+TRAVEL_CASES = ("parallel_travel", "opposite_travel")
 
 
 def spmd_model(vehicle=None, tire_support=False) -> Suspension:
@@ -623,7 +620,7 @@ def case_loads(sus, case, amplitude, wrench):
     return at
 
 
-def _side_load(case, side, value):
+def side_load(case, side, value):
     """The case's input as seen by one side (opposite travel flips it)."""
     return value * _SIGN[side] if case == "opposite_travel" else value
 
@@ -635,7 +632,7 @@ def linear_wheel_rate(sus, case="parallel_travel"):
     f = np.zeros(model.n)
     for side in SIDES:
         B = model.marker_jacobian(model.ref, sus.sides[side].contact_patch)
-        f += B[2] * _side_load(case, side, 1.0)
+        f += B[2] * side_load(case, side, 1.0)
     dq, _ = model.solve_static(f)
     dz = (model.marker_jacobian(model.ref, sus.sides["left"].wheel_centre) @ dq)[2]
     if dz <= 0:
@@ -735,7 +732,7 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
            "linear_wheel_rate_N_per_mm": {}, "cases": {}}
     for case in cases:
         desc, inp, unit = LOAD_CASES[case]
-        travel_case = case in _TRAVEL_CASES
+        travel_case = case in TRAVEL_CASES
         if not travel_case and True not in rigs:
             # The force cases need the wheel held up: same vehicle, plus
             # the tire's vertical spring (its design wrench is the same).
@@ -756,7 +753,7 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
         for side in SIDES:
             rows = [_metrics(sus, c, side) for c in configs]
             curves = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-            own = _side_load(case, side, load)
+            own = side_load(case, side, load)
             curves["load"] = own
             if travel_case:
                 curves["wheel_rate_N_per_mm"] = np.gradient(own, curves["travel_mm"])
@@ -769,130 +766,3 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
             entry[side] = {k: np.asarray(v, float).tolist() for k, v in curves.items()}
         out["cases"][case] = entry
     return out
-
-
-# ------------------------------------------------------------ reporting
-_COLUMNS = [  # key, header, unit, format
-    ("travel_mm", "travel", "mm", "{:8.1f}"),
-    ("toe_deg", "toe", "deg", "{:8.3f}"),
-    ("camber_deg", "camber", "deg", "{:8.3f}"),
-    ("caster_deg", "caster", "deg", "{:8.3f}"),
-    ("kpi_deg", "KPI", "deg", "{:8.3f}"),
-    ("scrub_mm", "scrub", "mm", "{:8.2f}"),
-    ("trail_mm", "trail", "mm", "{:8.2f}"),
-    ("track_change_mm", "track", "mm", "{:8.2f}"),
-]
-
-
-def _rate_key(entry):
-    for k in entry["left"]:
-        if k.startswith("wheel_rate") or k.startswith("compliance_steer"):
-            return k
-    raise SpmdError("result has no rate or compliance curve")
-
-
-def format_table(result, fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
-    """Text table of an :func:`spmd_analysis` result.
-
-    Rows at the given fractions of each case's amplitude (for the travel
-    cases about -80, -40, 0, 40, 80 mm at the linear rate; the travel
-    actually reached is printed), per side; values between computed states
-    are interpolated linearly in the load.
-
-    Returns
-    -------
-    str
-    """
-    lines = [f"SPMD (K&C) analysis, {result['method']}, {result['increments']} "
-             f"increments per half sweep, vehicle {result['vehicle']!r}",
-             "sign: toe-in, camber top outward, track change outward positive; "
-             "body fixed, rack locked"]
-    for case, e in result["cases"].items():
-        rk = _rate_key(e)
-        rate_hdr = {"wheel_rate_N_per_mm": ("rate", "N/mm"),
-                    "compliance_steer_deg_per_kN": ("steer", "deg/kN"),
-                    "compliance_steer_deg_per_100Nm": ("steer", "deg/hNm")}[rk]
-        lines += ["", f"{case}: {e['description']}, amplitude {e['amplitude']:.1f} "
-                  f"{e['unit']}"]
-        if case in result.get("linear_wheel_rate_N_per_mm", {}):
-            lines[-1] += (f" (linear wheel rate {result['linear_wheel_rate_N_per_mm'][case]:.2f}"
-                          " N/mm)")
-        cols = [("load", e["input"], e["unit"], "{:8.1f}")] + _COLUMNS + \
-               [(rk, rate_hdr[0], rate_hdr[1], "{:8.3f}")]
-        lines.append("side  " + "".join(f"{c[1]:>8s}" for c in cols))
-        lines.append("      " + "".join(f"{'[' + c[2] + ']':>8s}" for c in cols))
-        load = np.asarray(e["load"])
-        for side in SIDES:
-            for fr in fractions:
-                x = fr * e["amplitude"]
-                vals = [np.interp(x, load, np.asarray(e[side][c[0]])) if c[0] != "load"
-                        else _side_load(case, side, x) for c in cols]
-                # Roundoff-sized values would print as "-0.000".
-                vals = [0.0 if abs(v) < 1e-9 else v for v in vals]
-                lines.append(f"{side:6s}" + "".join(c[3].format(v) for c, v in zip(cols, vals)))
-    return "\n".join(lines)
-
-
-def _atomic_savefig(fig, path):
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def write_plots(result, directory):
-    """One PNG per load case (``spmd_<case>.png``) with the curves of both
-    sides, written atomically into ``directory`` (created if missing).
-
-    Returns
-    -------
-    list of str
-        Paths written.
-    """
-    # The object-oriented API with an explicit Agg canvas never touches
-    # pyplot's global backend, so it is safe inside other programs.
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    os.makedirs(directory, exist_ok=True)
-    written = []
-    for case, e in result["cases"].items():
-        travel = case in _TRAVEL_CASES
-        if travel:
-            panels = _COLUMNS[1:] + [("wheel_rate_N_per_mm", "wheel rate", "N/mm", "")]
-        else:
-            tag = "kN" if e["unit"] == "N" else "100Nm"
-            unit = "deg/kN" if e["unit"] == "N" else "deg/100 N m"
-            panels = _COLUMNS + [(f"compliance_steer_deg_per_{tag}", "compliance steer", unit, ""),
-                                 (f"compliance_camber_deg_per_{tag}", "compliance camber",
-                                  unit, "")]
-        ncol = (len(panels) + 1) // 2
-        fig = Figure(figsize=(3.0 * ncol, 6.5))
-        FigureCanvasAgg(fig)
-        axes = fig.subplots(2, ncol).ravel()
-        for ax, (key, title, unit, _) in zip(axes, panels):
-            for side, style in (("left", "-"), ("right", "--")):
-                x = e[side]["travel_mm"] if travel else e[side]["load"]
-                ax.plot(x, e[side][key], style, label=side)
-            ax.set_title(f"{title} [{unit}]", fontsize=10)
-            ax.set_xlabel("wheel travel [mm]" if travel else f"{e['input']} [{e['unit']}]")
-            ax.grid(True, alpha=0.3)
-        axes[0].legend()
-        fig.subplots_adjust(left=0.06, right=0.98, bottom=0.09, top=0.9, wspace=0.35,
-                            hspace=0.4)
-        fig.suptitle(f"SPMD {case.replace('_', ' ')}: {e['description']}", fontsize=11)
-        path = os.path.join(directory, f"spmd_{case}.png")
-        _atomic_savefig(fig, path)
-        written.append(path)
-    return written
-
-
-def to_json(result):
-    """The result as JSON text (the curves of :func:`spmd_analysis`)."""
-    return json.dumps(result, indent=1, allow_nan=False)

@@ -68,6 +68,7 @@ def register(subparsers):
 def run(args):
     """Run the analysis; returns the exit status (0)."""
     from fmus.suspension import spmd
+    from orchestrator.report.spmd import format_table, write_plots
 
     vehicle = load_vehicle_arg(args)
     cases = tuple(dict.fromkeys(args.case)) if args.case else tuple(spmd.LOAD_CASES)
@@ -78,11 +79,11 @@ def run(args):
     result = spmd.spmd_analysis(vehicle, n_increments=args.increments,
                                 travel=args.travel_mm / 1e3, fx=args.fx, fy=args.fy,
                                 mz=args.mz, cases=cases, method=args.method)
-    pngs = [] if args.no_plots else spmd.write_plots(result, args.out)
+    pngs = [] if args.no_plots else write_plots(result, args.out)
     if args.json:
         print_json({**result, "png": pngs})
         return 0
-    print(spmd.format_table(result))
+    print(format_table(result))
     if pngs:
         print()
         print(f"plots: {', '.join(pngs)}")
