@@ -4,6 +4,11 @@
 co-simulation FMUs, Real connections) on the integer grid
 ``t_n = t0 + n h`` (never a running sum).
 
+Before any FMU is instantiated, :func:`orchestrator.cosim.plan.build_plan`
+checks the system (with the rules :func:`orchestrator.cosim.ssp.
+validate_system` applies) and decides the order, the evaluation points and
+the recording; the master then extracts, allocates and runs.
+
 Initialization (the libcosim convention)
 -----------------------------------------
 Every FMU file is extracted once (instances of one file share the folder),
@@ -35,7 +40,8 @@ Algorithms
     already stepped) *after* its ``doStep``, and its outputs are read then,
     consistent with its current inputs: no artificial one-step delay.  A
     cycle of direct edges (an algebraic loop) is broken in system order and
-    reported in ``info["algebraic_loops"]``.
+    reported in ``info["algebraic_loops"]``, as is an FMU with a direct
+    connection from its own output (a self-loop, which keeps its place).
 
 Extrapolation
 -------------
@@ -148,6 +154,7 @@ from orchestrator.cosim.plan import (  # noqa: F401 - re-exported for callers
     held_input_points,
 )
 from orchestrator.cosim.result import Failure, Result, write_csv  # noqa: F401 - re-exported
+from orchestrator.cosim.system import System
 
 __all__ = ["Master", "MasterError", "Result", "Failure", "simulate", "ALGORITHMS",
            "EXTRAPOLATIONS", "DEFAULT_ALGORITHM", "DEFAULT_EXTRAPOLATION",
@@ -424,10 +431,13 @@ class Master:
         and failures"); False: as read after ``doStep`` (libcosim's
         observer values).
     """
-    def __init__(self, system, step=None, start_time=None, stop_time=None,
-                 algorithm=DEFAULT_ALGORITHM, extrapolation=DEFAULT_EXTRAPOLATION,
-                 evaluation_point=None, outputs=None, output_interval=None, unzip_dir=None,
-                 order=None, input_derivatives=True, consistent_outputs=True):
+    def __init__(self, system: System, step: float | None = None,
+                 start_time: float | None = None, stop_time: float | None = None,
+                 algorithm: str = DEFAULT_ALGORITHM, extrapolation: str = DEFAULT_EXTRAPOLATION,
+                 evaluation_point=None, outputs: list | None = None,
+                 output_interval: float | None = None, unzip_dir: str | None = None,
+                 order: list | None = None, input_derivatives: bool = True,
+                 consistent_outputs: bool = True):
         self._closed = True  # nothing to close until the FMUs are extracted
         self.system = system
         mds, sources = _read_models(system)
@@ -489,7 +499,9 @@ class Master:
 
     # ------------------------------------------------------------ public
     @property
-    def info(self):
+    def info(self) -> dict:
+        """The run information (the content of summary.json, without the
+        figures of the run itself)."""
         return {"system": self.system.name, "algorithm": self.algorithm,
                 "extrapolation": self.extrapolation, "step": self.h,
                 "start_time": self.t0, "stop_time": self.t_end,
@@ -504,7 +516,7 @@ class Master:
                 "algebraic_loops": list(self.loops),
                 "wall_time_s": self._wall}
 
-    def run(self, progress=False):
+    def run(self, progress: bool = False) -> Result:
         """Initialize and run to the stop time; returns a :class:`Result`
         (``complete`` False with ``failure`` when an FMU failed)."""
         t_wall = _time.perf_counter()
@@ -537,7 +549,7 @@ class Master:
         return Result(self.rec_t[:r].copy(), list(self.columns), self.rec[:r].copy(),
                       failure is None, failure, info)
 
-    def close(self):
+    def close(self) -> None:
         """Terminate and free every instance; remove the extracted FMUs."""
         if self._closed:
             return
@@ -720,6 +732,10 @@ class Master:
         np.add(t0, t1, out=out)
         np.add(out, t2, out=out)
 
+    # One function on purpose (~80 lines): the step loop keeps its state in
+    # locals and calls nothing per FMU and step but the FMI functions and
+    # the numpy kernels; a helper call per FMU and step would cost more than
+    # a pythonfmu FMU's doStep of a small model.
     def _loop(self, progress):
         h, t0, N = self.h, self.t0, self.n_steps
         order = self.order
@@ -827,10 +843,12 @@ class _Progress:
         self.stream.flush()
 
 
-def simulate(system, step=None, stop_time=None, start_time=None, algorithm=DEFAULT_ALGORITHM,
-             extrapolation=DEFAULT_EXTRAPOLATION, evaluation_point=None, outputs=None,
-             output_interval=None, progress=False, out_dir=None, extra=None,
-             input_derivatives=True):
+def simulate(system: System, step: float | None = None, stop_time: float | None = None,
+             start_time: float | None = None, algorithm: str = DEFAULT_ALGORITHM,
+             extrapolation: str = DEFAULT_EXTRAPOLATION, evaluation_point=None,
+             outputs: list | None = None, output_interval: float | None = None,
+             progress: bool = False, out_dir=None, extra: dict | None = None,
+             input_derivatives: bool = True) -> Result:
     """Run ``system`` with a :class:`Master`; write the CSV and summary into
     ``out_dir`` if given.  Returns the :class:`Result`."""
     m = Master(system, step=step, start_time=start_time, stop_time=stop_time,

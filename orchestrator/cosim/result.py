@@ -40,7 +40,7 @@ class Failure:
             text += f": {self.message}"
         return text
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         return {"component": self.component, "time": self.time, "function": self.function,
                 "status": self.status, "message": self.message, "log": list(self.log)}
 
@@ -70,15 +70,15 @@ class Result:
     failure: Failure | None
     info: dict
 
-    def __getitem__(self, name):
+    def __getitem__(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
 
     @property
-    def values(self):
+    def values(self) -> dict:
         """``instance.variable`` -> recorded array."""
         return {c: self.data[:, j] for j, c in enumerate(self.columns)}
 
-    def summary(self, extra=None):
+    def summary(self, extra: dict | None = None) -> dict:
         s = dict(self.info)
         s.update({"complete": self.complete,
                   "failure": self.failure.as_dict() if self.failure else None,
@@ -88,8 +88,8 @@ class Result:
             s.update(extra)
         return s
 
-    def write(self, out_dir, extra=None, csv_name="results.csv",
-              summary_name="summary.json"):
+    def write(self, out_dir, extra: dict | None = None, csv_name: str = "results.csv",
+              summary_name: str = "summary.json") -> dict:
         """Write the CSV and ``summary.json`` into ``out_dir`` (atomically);
         returns ``{"csv": path, "summary": path}``."""
         out_dir = Path(out_dir)
@@ -104,7 +104,7 @@ class Result:
         return {"csv": str(csv_path), "summary": str(summ_path)}
 
 
-def write_csv(path, t, columns, data):
+def write_csv(path, t, columns: list, data):
     """CSV in the FMI cross-check form: ``"time","inst.var",...`` then one
     row per time, ``%.17g`` (round-trip exact); written atomically."""
     header = ",".join(['"time"'] + [f'"{c}"' for c in columns])

@@ -91,7 +91,7 @@ def _q(prefix, tag):
 
 # --------------------------------------------------------------- FMU variables
 
-def model_variables(fmu):
+def model_variables(fmu: str | Path) -> dict:
     """Variable name -> :class:`~orchestrator.cosim.model_description.Variable`
     of an FMU file (or an extracted FMU folder); raises :class:`SspError` if
     it has no readable modelDescription.xml."""
@@ -230,7 +230,7 @@ def _atomic_write(path, write):
         raise
 
 
-def write_ssd(system, path):
+def write_ssd(system: System, path: str | Path) -> Path:
     """Write ``system`` as a ``.ssd`` whose FMU sources are relative to the
     ``.ssd``'s folder (written atomically)."""
     path = Path(path)
@@ -249,7 +249,7 @@ def write_ssd(system, path):
     return path
 
 
-def write_ssp(system, path):
+def write_ssp(system: System, path: str | Path) -> Path:
     """Write ``system`` as a self-contained ``.ssp``: ``SystemStructure.ssd``
     at the root, each distinct FMU once under ``resources/`` (written
     atomically)."""
@@ -406,7 +406,7 @@ def _osp_annotations(el):
             yield a
 
 
-def read_document(path, extract_dir=None):
+def read_document(path: str | Path, extract_dir: str | None = None) -> SspDocument:
     """Read a ``.ssp`` (extracted under ``extract_dir``, default the shimmy
     cache) or a ``.ssd``; returns an :class:`SspDocument` whose system has
     absolute FMU paths."""
@@ -436,75 +436,98 @@ def read_document(path, extract_dir=None):
     elements = sysel.find(_q("ssd", "Elements"))
     step_hints = {}
     for el in ([] if elements is None else elements):
-        kind = _local(el.tag)
-        cname = el.get("name", "?")
-        cwhere = f"{where}: element {cname!r}"
-        if el.tag != _q("ssd", "Component"):
-            raise SspError(f"{cwhere}: <{kind}> elements are not supported (only ssd:Component)")
-        cname = _attr(el, "name", where)
-        ctype = el.get("type", FMU_TYPE)
-        if ctype != FMU_TYPE:
-            raise SspError(f"{cwhere}: component type {ctype!r} is not supported "
-                           f"(only {FMU_TYPE})")
-        src = _resolve_source(_attr(el, "source", cwhere), base, cwhere)
-        comp = Component(cname, str(src), {})
-        conns = el.find(_q("ssd", "Connectors"))
-        for k in ([] if conns is None else conns):
-            if k.tag != _q("ssd", "Connector"):
-                continue
-            kname = _attr(k, "name", cwhere)
-            tel = next((c for c in k if c.tag.startswith(f"{{{NS['ssc']}}}")), None)
-            doc.connectors[(cname, kname)] = (k.get("kind"),
-                                              None if tel is None else _local(tel.tag))
-        bindings = el.find(_q("ssd", "ParameterBindings"))
-        for b in ([] if bindings is None else bindings):
-            if b.tag != _q("ssd", "ParameterBinding"):
-                continue
-            if b.get("prefix"):
-                raise SspError(f"{cwhere}: ParameterBinding prefix= is not supported")
-            if b.find(_q("ssd", "ParameterMapping")) is not None:
-                raise SspError(f"{cwhere}: ssd:ParameterMapping is not supported")
-            if b.get("source"):
-                ssv = _resolve_source(b.get("source"), base, cwhere)
-                if not ssv.is_file():
-                    raise SspError(f"{cwhere}: parameter file not found: {ssv}")
-                pset = _parse_xml(ssv, "SSV")
-                bwhere = f"{cwhere}: {ssv.name}"
-            else:
-                values = b.find(_q("ssd", "ParameterValues"))
-                pset = None if values is None else values.find(_q("ssv", "ParameterSet"))
-                if pset is None:
-                    raise SspError(f"{cwhere}: ParameterBinding has neither source= nor an "
-                                   f"inline ssv:ParameterSet")
-                bwhere = cwhere
-            for pname, vtype, value in _read_parameter_set(pset, bwhere):
-                comp.parameters[pname] = value
-                doc.binding_types[(cname, pname)] = vtype
-        for a in _osp_annotations(el):
-            hint = a.find(_q("osp", "StepSizeHint"))
-            if hint is not None:
-                step_hints[cname] = _float_attr(hint, "value", cwhere)
-        doc.system.components.append(comp)
-
+        doc.system.components.append(_read_component(el, base, where, doc, step_hints))
     cons = sysel.find(_q("ssd", "Connections"))
-    for c in ([] if cons is None else cons):
-        if c.tag != _q("ssd", "Connection"):
-            continue
-        a = [_attr(c, k, f"{where}: ssd:Connection")
-             for k in ("startElement", "startConnector", "endElement", "endConnector")]
-        con = Connection(*a)
-        lt = c.find(_q("ssc", "LinearTransformation"))
-        if lt is not None and (_float_attr(lt, "factor", str(con), 1.0) != 1.0
-                               or _float_attr(lt, "offset", str(con), 0.0) != 0.0):
-            raise SspError(f"{where}: connection {con}: ssc:LinearTransformation is not "
-                           f"supported")
-        if any(c.find(_q("ssc", t)) is not None
-               for t in ("BooleanMappingTransformation", "IntegerMappingTransformation",
-                         "EnumerationMappingTransformation")):
-            raise SspError(f"{where}: connection {con}: mapping transformations are not "
-                           f"supported")
-        doc.system.connections.append(con)
+    doc.system.connections.extend(_read_connection(c, where)
+                                  for c in ([] if cons is None else cons)
+                                  if c.tag == _q("ssd", "Connection"))
+    exp = _read_experiment(root, where)
+    doc.system.experiment = exp
+    for comp in doc.system.components:
+        if comp.name in step_hints and exp.step > 0:
+            comp.step_ratio = max(1, round(step_hints[comp.name] / exp.step))
+    return doc
 
+
+def _read_component(el, base, where, doc, step_hints):
+    """The :class:`Component` of an ``ssd:Elements`` child; its declared
+    connectors and binding types go into ``doc``, its ``osp:StepSizeHint``
+    [s] into ``step_hints``."""
+    kind = _local(el.tag)
+    cname = el.get("name", "?")
+    cwhere = f"{where}: element {cname!r}"
+    if el.tag != _q("ssd", "Component"):
+        raise SspError(f"{cwhere}: <{kind}> elements are not supported (only ssd:Component)")
+    cname = _attr(el, "name", where)
+    ctype = el.get("type", FMU_TYPE)
+    if ctype != FMU_TYPE:
+        raise SspError(f"{cwhere}: component type {ctype!r} is not supported "
+                       f"(only {FMU_TYPE})")
+    src = _resolve_source(_attr(el, "source", cwhere), base, cwhere)
+    comp = Component(cname, str(src), {})
+    conns = el.find(_q("ssd", "Connectors"))
+    for k in ([] if conns is None else conns):
+        if k.tag != _q("ssd", "Connector"):
+            continue
+        kname = _attr(k, "name", cwhere)
+        tel = next((c for c in k if c.tag.startswith(f"{{{NS['ssc']}}}")), None)
+        doc.connectors[(cname, kname)] = (k.get("kind"),
+                                          None if tel is None else _local(tel.tag))
+    bindings = el.find(_q("ssd", "ParameterBindings"))
+    for b in ([] if bindings is None else bindings):
+        if b.tag != _q("ssd", "ParameterBinding"):
+            continue
+        for pname, vtype, value in _read_parameter_set(*_binding_set(b, base, cwhere)):
+            comp.parameters[pname] = value
+            doc.binding_types[(cname, pname)] = vtype
+    for a in _osp_annotations(el):
+        hint = a.find(_q("osp", "StepSizeHint"))
+        if hint is not None:
+            step_hints[cname] = _float_attr(hint, "value", cwhere)
+    return comp
+
+
+def _binding_set(b, base, cwhere):
+    """(ssv:ParameterSet element, where) of an ``ssd:ParameterBinding``:
+    inline or from its ``source=`` file."""
+    if b.get("prefix"):
+        raise SspError(f"{cwhere}: ParameterBinding prefix= is not supported")
+    if b.find(_q("ssd", "ParameterMapping")) is not None:
+        raise SspError(f"{cwhere}: ssd:ParameterMapping is not supported")
+    if b.get("source"):
+        ssv = _resolve_source(b.get("source"), base, cwhere)
+        if not ssv.is_file():
+            raise SspError(f"{cwhere}: parameter file not found: {ssv}")
+        return _parse_xml(ssv, "SSV"), f"{cwhere}: {ssv.name}"
+    values = b.find(_q("ssd", "ParameterValues"))
+    pset = None if values is None else values.find(_q("ssv", "ParameterSet"))
+    if pset is None:
+        raise SspError(f"{cwhere}: ParameterBinding has neither source= nor an "
+                       f"inline ssv:ParameterSet")
+    return pset, cwhere
+
+
+def _read_connection(c, where):
+    """The :class:`Connection` of an ``ssd:Connection`` (no transformation)."""
+    a = [_attr(c, k, f"{where}: ssd:Connection")
+         for k in ("startElement", "startConnector", "endElement", "endConnector")]
+    con = Connection(*a)
+    lt = c.find(_q("ssc", "LinearTransformation"))
+    if lt is not None and (_float_attr(lt, "factor", str(con), 1.0) != 1.0
+                           or _float_attr(lt, "offset", str(con), 0.0) != 0.0):
+        raise SspError(f"{where}: connection {con}: ssc:LinearTransformation is not "
+                       f"supported")
+    if any(c.find(_q("ssc", t)) is not None
+           for t in ("BooleanMappingTransformation", "IntegerMappingTransformation",
+                     "EnumerationMappingTransformation")):
+        raise SspError(f"{where}: connection {con}: mapping transformations are not "
+                       f"supported")
+    return con
+
+
+def _read_experiment(root, where):
+    """The :class:`Experiment` of ``ssd:DefaultExperiment`` (step from the
+    ``osp:FixedStepAlgorithm`` annotation, else 1 ms)."""
     exp = Experiment()
     de = root.find(_q("ssd", "DefaultExperiment"))
     if de is not None:
@@ -516,14 +539,10 @@ def read_document(path, extract_dir=None):
             fixed = None if alg is None else alg.find(_q("osp", "FixedStepAlgorithm"))
             if fixed is not None:
                 exp.step = _float_attr(fixed, "baseStepSize", ewhere, exp.step)
-    doc.system.experiment = exp
-    for comp in doc.system.components:
-        if comp.name in step_hints and exp.step > 0:
-            comp.step_ratio = max(1, round(step_hints[comp.name] / exp.step))
-    return doc
+    return exp
 
 
-def read_system(path, extract_dir=None):
+def read_system(path: str | Path, extract_dir: str | None = None) -> System:
     """The :class:`System` of a ``.ssp`` or ``.ssd`` file: components with
     absolute FMU paths and their parameter bindings, connections and the
     default experiment (step from libcosim's ``osp:FixedStepAlgorithm``
@@ -533,13 +552,10 @@ def read_system(path, extract_dir=None):
 
 # ---------------------------------------------------------------- validation
 
-def validate_system(system, connectors=None, binding_types=None):
-    """Problems of ``system`` against its FMUs' modelDescriptions, each a
-    one-line string naming the element and the connector; empty if none.
-
-    ``connectors`` and ``binding_types`` (from :class:`SspDocument`) add the
-    checks of what an SSD file declares.  A binding may set a parameter or
-    an input's start value (FMI 2.0 and libcosim allow both)."""
+def _component_problems(system):
+    """Problems of the components themselves, and component name -> its
+    :class:`~orchestrator.cosim.model_description.ModelDescription` (None
+    when its FMU is missing or unreadable, reported once)."""
     problems = []
     names = [c.name for c in system.components]
     tables = {}
@@ -559,6 +575,18 @@ def validate_system(system, connectors=None, binding_types=None):
         except ModelDescriptionError as exc:
             problems.append(f"component {c.name!r}: {exc}")
             tables[c.name] = None
+    return problems, tables
+
+
+def validate_system(system: System, connectors: dict | None = None,
+                    binding_types: dict | None = None) -> list[str]:
+    """Problems of ``system`` against its FMUs' modelDescriptions, each a
+    one-line string naming the element and the connector; empty if none.
+
+    ``connectors`` and ``binding_types`` (from :class:`SspDocument`) add the
+    checks of what an SSD file declares.  A binding may set a parameter or
+    an input's start value (FMI 2.0 and libcosim allow both)."""
+    problems, tables = _component_problems(system)
 
     exp = system.experiment
     if not (math.isfinite(exp.step) and exp.step > 0):
@@ -599,7 +627,7 @@ def validate_system(system, connectors=None, binding_types=None):
     return problems
 
 
-def validate_file(path, extract_dir=None):
+def validate_file(path: str | Path, extract_dir: str | None = None) -> list[str]:
     """:func:`validate_system` of a ``.ssp``/``.ssd`` including the checks of
     its declared connectors and binding types; raises :class:`SspError` if
     the file cannot be read."""
