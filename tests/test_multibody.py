@@ -483,14 +483,70 @@ def test_string_pendulum_preload_stiffness_cm_at_hinge():
     assert_allclose(gen_eigvals(KD, MD), [k_theta / J_pivot], rtol=RTOL)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Model.assemble omits the constraint geometric stiffness sum(lambda_k "
-    "Phi_k,qq): with a loaded joint away from the cm the tangent misses "
-    "T * (hinge - cm) = 80 N m/rad here (336 instead of 416)."))
 def test_string_pendulum_preload_stiffness_cm_below_hinge():
+    # The hinge carries the string's tension T at a distance a = 0.4 m from
+    # the cm: its reaction stiffness T a = 80 N m/rad closes the gap between
+    # the element tangent (336 N m/rad) and the closed form k_theta = 416.
+    # Multipliers in closed form: the hinge holds the rod up with
+    # lambda_pt = Q^e = (0, 0, -T), its two alignment rows carry nothing.
     mdl, k_theta, J_pivot = string_pendulum(0.4)
+    lam = np.array([0.0, 0.0, -200.0, 0.0, 0.0])
+    assert_allclose(mdl.multipliers(mdl.ref)[0], lam, atol=1e-9)
+    MD, _, KD, _ = reduce(mdl.assemble(lam=lam), "nullspace")
+    assert_allclose(gen_eigvals(KD, MD), [k_theta / J_pivot], rtol=RTOL)
+    # Without the multipliers the loaded hinge's stiffness is missing.
     MD, _, KD, _ = reduce(mdl.assemble(), "nullspace")
-    assert_allclose(gen_eigvals(KD, MD), [k_theta / J_pivot], rtol=1e-6)
+    assert gen_eigvals(KD, MD)[0] < 0.85 * k_theta / J_pivot
+
+
+def _joint_case(kind, ground):
+    mdl = Model()
+    mdl.add_body(Body("a", 1.0, np.eye(3), [0.1, 0.2, -0.3]))
+    if not ground:
+        mdl.add_body(Body("b", 1.0, np.eye(3), [-0.2, 0.1, 0.4]))
+    P = np.array([0.05, -0.1, 0.2])
+    mi, mj = mdl.marker("a", P), mdl.marker(None if ground else "b", P)
+    ax = unit([0.3, 0.5, 0.8])
+    if kind is Universal:
+        joint = Universal("j", mi, mj, unit(np.cross(ax, [1.0, 0, 0])), ax)
+    elif kind in (Spherical, Fixed):
+        joint = kind("j", mi, mj)
+    else:
+        joint = kind("j", mi, mj, ax)
+    mdl.add_joint(joint)
+    return mdl.finalize(), joint
+
+
+@pytest.mark.parametrize("ground", [False, True], ids=["two_bodies", "to_ground"])
+@pytest.mark.parametrize("kind", [Spherical, Universal, Revolute, Cylindrical, Translational,
+                                  PointOnLine, Fixed], ids=lambda k: k.__name__)
+def test_joint_reaction_stiffness_against_finite_differences(kind, ground):
+    # Independent truth: central differences of the reaction Phi_q(q)^T lam
+    # under the exact (finite-rotation) update.  Its symmetric part is the
+    # Hessian of lam . Phi in exponential coordinates; the skew rest is half
+    # the reaction moment.  Random pose and multipliers O(100), FD error
+    # ~h^2 * 100 + eps * 100 / h ~ 1e-8 against entries O(10-100).
+    rng = np.random.default_rng(7)
+    mdl, joint = _joint_case(kind, ground)
+    cfg = mdl.ref.update(0.2 * rng.normal(size=mdl.n), exact=True)
+    lam = 100.0 * rng.normal(size=len(joint.rows))
+    H = mdl.joint_stiffness(cfg, lam)
+    F = np.zeros((mdl.n, mdl.n))
+    for c in range(mdl.n):
+        dq = np.zeros(mdl.n)
+        dq[c] = FD_STEP
+        fp = mdl.constraints(cfg.update(dq))[1].T @ lam
+        fm = mdl.constraints(cfg.update(-dq))[1].T @ lam
+        F[:, c] = (fp - fm) / (2 * FD_STEP)
+    assert_allclose(H, H.T, atol=0)
+    assert_allclose(H, 0.5 * (F + F.T), atol=FD_RTOL * np.abs(H).max())
+    assert np.abs(H).max() > 1.0  # a loaded joint does have this stiffness
+
+
+def test_joint_stiffness_rejects_wrong_multiplier_count():
+    mdl, _ = _joint_case(Spherical, True)
+    with pytest.raises(MultibodyError, match="multipliers"):
+        mdl.assemble(lam=np.zeros(2))
 
 
 # ------------------------------------------------ bad data

@@ -241,6 +241,52 @@ class _Joint:
         phi, _ = self.evaluate(model, model.ref, with_c0=False)
         self.c0 = phi
 
+    def hessian(self, model, cfg, lam):
+        """``sum_k lam_k d2(Phi_k)/dq2`` (n, n) at ``cfg``: the geometric
+        stiffness of the joint's reaction ``-Phi_q^T lam``.
+
+        Second derivatives in the increments of :meth:`Configuration.update`
+        (exponential coordinates), so the result is symmetric.  A body-fixed
+        vector ``a`` moves as ``a + dpi x a + 1/2 dpi x (dpi x a)``, whose
+        second-order part against a fixed ``g`` has the Hessian
+        ``H(g, a) = 1/2 (g a^T + a g^T) - (g . a) I`` (:func:`_arm_hessian`);
+        two vectors turning independently give the cross block
+        ``(a . b) I - b a^T``.
+        """
+        n = model.n
+        H = np.zeros((n, n))
+        pi, pj = cfg.point(self.mi), cfg.point(self.mj)
+        si = None if self.mi.body is None else cfg.R[self.mi.body] @ self.mi.local
+        sj = None if self.mj.body is None else cfg.R[self.mj.body] @ self.mj.local
+        for lk, row in zip(lam, self.rows):
+            if lk == 0.0:
+                continue
+            if row[0] == "pt":
+                g = np.zeros(3)
+                g[row[1]] = lk
+                _add_arm(H, self.mi.body, g, si)
+                _add_arm(H, self.mj.body, -g, sj)
+            elif row[0] == "dot":
+                (ba, la), (bb, lb) = row[1], row[2]
+                a, b = cfg.vector(ba, la), cfg.vector(bb, lb)
+                _add_arm(H, ba, lk * b, a)
+                _add_arm(H, bb, lk * a, b)
+                if ba is not None and bb is not None:
+                    X = model.rotation_rows(ba).T @ (lk * ((a @ b) * np.eye(3) - np.outer(b, a))) \
+                        @ model.rotation_rows(bb)
+                    H += X + X.T
+            else:  # "dd": phi = (p_j - p_i) . a, a on body ba
+                ba, la = row[1]
+                a = cfg.vector(ba, la)
+                _add_arm(H, ba, lk * (pj - pi), a)
+                _add_arm(H, self.mj.body, lk * a, sj)
+                _add_arm(H, self.mi.body, -lk * a, si)
+                if ba is not None:
+                    G = model.marker_jacobian(cfg, self.mj) - model.marker_jacobian(cfg, self.mi)
+                    X = G.T @ (-lk * skew(a)) @ model.rotation_rows(ba)
+                    H += X + X.T
+        return H
+
     def evaluate(self, model, cfg, with_c0=True):
         """Constraint values (m,) and Jacobian rows (m, n) at ``cfg``."""
         n = model.n
@@ -272,6 +318,19 @@ class _Joint:
         if with_c0:
             phi = phi - self.c0
         return phi, J
+
+
+def _arm_hessian(g, s):
+    """Hessian in ``dpi`` of ``g . (1/2 dpi x (dpi x s))`` (3, 3)."""
+    return 0.5 * (np.outer(g, s) + np.outer(s, g)) - (g @ s) * np.eye(3)
+
+
+def _add_arm(H, body, g, s):
+    """Add :func:`_arm_hessian` to the rotation block of ``body`` (none for
+    ground, whose vectors do not move)."""
+    if body is not None:
+        c = 6 * body + 3
+        H[c:c + 3, c:c + 3] += _arm_hessian(g, s)
 
 
 class Spherical(_Joint):
@@ -596,6 +655,16 @@ class PointLoad:
     force: np.ndarray = field(default_factory=lambda: np.zeros(3))
     moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
+    def stiffness(self, model, cfg):
+        """Lever-arm stiffness (n, n) of the dead force: its potential
+        ``-F . p`` has the Hessian ``-H(F, s)`` in the body's rotation
+        (see :func:`_arm_hessian`)."""
+        K = np.zeros((model.n, model.n))
+        if self.marker.body is not None:
+            s = cfg.R[self.marker.body] @ self.marker.local
+            _add_arm(K, self.marker.body, -np.asarray(self.force, float), s)
+        return K
+
     def generalized(self, model, cfg):
         B = model.marker_jacobian(cfg, self.marker)
         Q = B.T @ np.asarray(self.force, float)
@@ -731,9 +800,28 @@ class Model:
             return np.zeros(0), np.zeros((0, self.n)), rows
         return np.concatenate(phis), np.vstack(Js), rows
 
-    def assemble(self, cfg: Configuration | None = None) -> Assembly:
-        """M, C, K (tangent, including preload geometric stiffness) and
-        Phi_q at ``cfg`` (default: the reference configuration)."""
+    def assemble(self, cfg: Configuration | None = None, lam=None,
+                 loads=()) -> Assembly:
+        """M, C, K and Phi_q at ``cfg`` (default: the reference configuration).
+
+        Parameters
+        ----------
+        cfg : Configuration, optional
+            Where to linearize.
+        lam : array_like (m,), optional
+            Lagrange multipliers at ``cfg``.  Given, ``K`` is the full
+            tangent of Eq. 3: element tangent (with preload geometric
+            stiffness) plus the joint-reaction geometric stiffness
+            ``sum_k lam_k Phi_k,qq`` (:meth:`joint_stiffness`).  None
+            (default): the element tangent only, Eq. 4's ``K``.
+        loads : sequence of PointLoad
+            Dead loads whose lever-arm stiffness is added (their forces turn
+            with the body through the arm; a dead moment adds none).
+
+        Returns
+        -------
+        Assembly
+        """
         if not self._final:
             raise MultibodyError("call Model.finalize() before assembling")
         cfg = self.ref if cfg is None else cfg
@@ -747,7 +835,45 @@ class Model:
         # The tangent of a loaded element in rotation-vector increments has a
         # skew part of half the moment it transmits; the symmetric part is
         # the Hessian of the energy in exponential coordinates.
-        return Assembly(self.mass_matrix(cfg), C, 0.5 * (K + K.T), Phi_q, rows)
+        K = 0.5 * (K + K.T)
+        if lam is not None:
+            K = K + self.joint_stiffness(cfg, lam)
+        for ld in loads:
+            K = K + ld.stiffness(self, cfg)
+        return Assembly(self.mass_matrix(cfg), C, K, Phi_q, rows)
+
+    def joint_stiffness(self, cfg: Configuration, lam) -> np.ndarray:
+        """Geometric stiffness of the joint reactions ``sum_k lam_k
+        Phi_k,qq`` (n, n) [N/m, N, N m/rad] at ``cfg``.
+
+        The force residual is ``Q^e - Phi_q^T lam``; its derivative adds
+        ``d(Phi_q^T lam)/dq``, whose symmetric part is this Hessian of
+        ``lam . Phi`` in exponential coordinates (the skew rest is half the
+        reaction moment and cancels with the elements' at equilibrium).
+        """
+        lam = np.asarray(lam, dtype=float)
+        m = sum(len(j.rows) for j in self.joints)
+        if lam.shape != (m,):
+            raise MultibodyError(f"multipliers: expected shape ({m},), got {lam.shape}")
+        H = np.zeros((self.n, self.n))
+        k = 0
+        for j in self.joints:
+            H += j.hessian(self, cfg, lam[k:k + len(j.rows)])
+            k += len(j.rows)
+        return H
+
+    def multipliers(self, cfg: Configuration, loads=()):
+        """Least-squares multipliers (m,) with ``Phi_q^T lam = Q^e + f`` at
+        ``cfg`` and the generalized force left unbalanced (n,) [N, N m]:
+        zero at an equilibrium, otherwise what no joint reaction can hold."""
+        _, Phi_q, _ = self.constraints(cfg)
+        Q = self.elastic_force(cfg)
+        for ld in loads:
+            Q = Q + ld.generalized(self, cfg)
+        if Phi_q.shape[0] == 0:
+            return np.zeros(0), Q
+        lam = np.linalg.lstsq(Phi_q.T, Q, rcond=None)[0]
+        return lam, Q - Phi_q.T @ lam
 
     def elastic_force(self, cfg: Configuration):
         """Exact generalized elastic force (n,) at ``cfg``."""
