@@ -1,0 +1,208 @@
+"""The monolithic reference's time response (orchestrator.analysis.monolithic.
+simulate: first-order-hold discretization composed over the sub-steps, modal
+or dense chunked march) against python-control's ``forced_response`` on the
+sub-step grid, the integration it replaces, computed here independently;
+the discretization against a closed-form solution; the march against a plain
+loop, including a defective system that needs the dense path."""
+
+import math
+
+import control
+import numpy as np
+import pytest
+
+from orchestrator.analysis import monolithic
+from orchestrator.analysis.monolithic import (
+    MonolithicError,
+    exogenous_signals,
+    foh_discretization,
+    label,
+    linear_system,
+    march,
+    unlabel,
+)
+from orchestrator.shimmy.system import case_parameters
+
+TORQUE, XL, TIE = ("steering.steering_torque", "suspension.x_left",
+                   "suspension.tie_rod_force_left")
+#: Both sides compute the same exact discretization and differ only in
+#: rounding: python-control in 4 x 10^4 state-space steps, simulate in modal
+#: coordinates (eigenvector condition number ~1e5 here, so ~1e-11: measured
+#: 7e-12 on all 44 outputs of the default case).  The bound is the 1e-9
+#: relative RMS asked of the fast path.
+REL_TOL = 1e-9
+
+
+def forced_response_reference(case, stop_time, step, start_time=0.0, substeps=4,
+                              outputs=None, extra_inputs=None):
+    """The previous implementation of ``simulate``: the exogenous signals on the
+    sub-step grid through ``control.forced_response``, kept every
+    ``substeps``-th sample."""
+    n = int(round((stop_time - start_time) / step))
+    sys = linear_system(None, case, outputs=outputs)
+    tf = start_time + np.arange(n * substeps + 1) * (step / substeps)
+    sig = exogenous_signals(tf, None, case)
+    if extra_inputs is not None:
+        for name, val in extra_inputs(tf).items():
+            sig[name] = sig[name] + val
+    U = np.array([sig[unlabel(name)] for name in sys.input_labels])
+    res = control.forced_response(sys, T=tf - start_time, U=U)
+    Y = np.atleast_2d(res.outputs)[:, ::substeps]
+    return (start_time + np.arange(n + 1) * step,
+            {unlabel(name): Y[i] for i, name in enumerate(sys.output_labels)})
+
+
+def assert_same(y, ref, names):
+    for name in names:
+        rms = math.sqrt(np.mean(ref[name] ** 2))
+        if rms == 0:  # an output the linear model does not drive (tire My)
+            assert not np.any(y[name]), name
+            continue
+        err = math.sqrt(np.mean((y[name] - ref[name]) ** 2)) / rms
+        assert err <= REL_TOL, f"{name}: relative RMS difference {err:.2e}"
+
+
+def test_default_case_all_outputs():
+    """The shipped case (120 km/h, ISO D, 40 g), 10 s at 1 ms, every output."""
+    case = case_parameters()
+    t_ref, ref = forced_response_reference(case, 10.0, 1e-3)
+    t, y = monolithic.simulate(None, case, stop_time=10.0, step=1e-3)
+    assert np.array_equal(t, t_ref)
+    assert sorted(y) == sorted(ref)
+    assert all(v.shape == t.shape for v in y.values())
+    assert_same(y, ref, sorted(ref))
+    assert sum(np.any(v) for v in ref.values()) >= 40  # nearly all are excited
+
+
+def test_other_speed_step_and_grid():
+    """60 km/h, ISO C, unbalance on the right, 0.5 ms, 3 sub-steps, a start
+    time and a step count that is not a square (padded chunks)."""
+    case = case_parameters(60.0, "C", 25.0, 3, unbalance_side="right")
+    kw = dict(stop_time=1.25 + 1997 * 5e-4, step=5e-4, start_time=1.25, substeps=3,
+              outputs=[TORQUE, XL, TIE, "tire_right.Fy", "suspension.rack_y"])
+    t_ref, ref = forced_response_reference(case, **kw)
+    t, y = monolithic.simulate(None, case, **kw)
+    assert t.size == 1998 and np.array_equal(t, t_ref)
+    assert_same(y, ref, kw["outputs"])
+
+
+def _extra(t):
+    """A ramp of longitudinal force on the left wheel and a 2-30 Hz chirp of
+    vertical force on the right one: inputs that are zero otherwise."""
+    tau = t - t[0]
+    return {"tire_left.Fx_ext": 50.0 * tau,
+            "tire_right.F_unb_z": 200.0 * np.sin(2 * np.pi * (2.0 * tau + 7.0 * tau ** 2))}
+
+
+def test_extra_inputs():
+    case = case_parameters(100.0, "B", 40.0, 2)
+    kw = dict(stop_time=2.0, step=1e-3, outputs=[TORQUE, XL, TIE, "tire_left.Fx"],
+              extra_inputs=_extra)
+    _, ref = forced_response_reference(case, **kw)
+    _, y = monolithic.simulate(None, case, **kw)
+    assert_same(y, ref, kw["outputs"])
+    _, plain = monolithic.simulate(None, case, stop_time=2.0, step=1e-3,
+                                   outputs=kw["outputs"])
+    assert np.sqrt(np.mean((plain["tire_left.Fx"] - y["tire_left.Fx"]) ** 2)) > 1.0
+
+
+def test_dense_path_same_result(monkeypatch):
+    """The dense chunked march (used when the eigenvectors are
+    ill-conditioned), forced here, gives the same result."""
+    monkeypatch.setattr(monolithic, "MODAL_CONDITION_LIMIT", 0.0)
+    assert monolithic._modes(np.diag([0.5, 0.25])) is None
+    case = case_parameters()
+    kw = dict(stop_time=2.0, step=1e-3, outputs=[TORQUE, XL, TIE], extra_inputs=_extra)
+    _, ref = forced_response_reference(case, **kw)
+    _, y = monolithic.simulate(None, case, **kw)
+    assert_same(y, ref, kw["outputs"])
+
+
+def test_flat_road_no_unbalance_is_zero():
+    """No excitation at all: every input is zero and so is the response, as
+    with forced_response (zero initial state)."""
+    case = case_parameters(120.0, "D", 0.0, 1)
+    zero = lambda t: {k: -v for k, v in exogenous_signals(t, None, case).items()}  # noqa: E731
+    t, y = monolithic.simulate(None, case, stop_time=0.1, step=1e-3, outputs=[TORQUE, XL],
+                               extra_inputs=zero)
+    assert t.size == 101
+    assert all(np.array_equal(v, np.zeros(101)) for v in y.values())
+
+
+def test_foh_discretization_closed_form():
+    """dx/dt = -a x + b u with the ramp u = t from x(0) = 0 (exact for the
+    first-order hold): x(t) = b (t / a - (1 - exp(-a t)) / a^2).  The
+    expm-based discretization is accurate to rounding, 1e-13 relative."""
+    a, b, h, S = 40.0, 3.0, 1e-3, 4
+    Phi, Gamma = foh_discretization(np.array([[-a]]), np.array([[b]]), h / S, S)
+    assert Phi.shape == (1, 1) and Gamma.shape == (1, S + 1)
+    assert Phi[0, 0] == pytest.approx(math.exp(-a * h), rel=1e-14)
+    x, k_end = 0.0, 500
+    for k in range(k_end):
+        u = (k * S + np.arange(S + 1)) * (h / S)
+        x = Phi[0, 0] * x + Gamma[0] @ u
+    T = k_end * h
+    assert x == pytest.approx(b * (T / a - (1 - math.exp(-a * T)) / a ** 2), rel=1e-13)
+
+
+def _loop(Phi, Gamma, W, C):
+    x = np.zeros(Phi.shape[0])
+    Y = [C @ x]
+    for w in W:
+        x = Phi @ x + Gamma @ w
+        Y.append(C @ x)
+    return np.array(Y).T
+
+
+@pytest.mark.parametrize("n", [1, 7, 33, 1000, 1601])
+def test_march_matches_loop(n):
+    """A random stable system with real and complex modes (modal path) and a
+    defective one, a Jordan block with a tiny perturbation (dense path),
+    against the plain recursion; 1e-12 relative (rounding only)."""
+    rng = np.random.default_rng(n)
+    r = 0.97 * np.exp(1j * rng.uniform(0.01, 1.0, 3))
+    blocks = [np.array([[z.real, z.imag], [-z.imag, z.real]]) for z in r]
+    D = np.zeros((9, 9))
+    for i, blk in enumerate(blocks):
+        D[2 * i:2 * i + 2, 2 * i:2 * i + 2] = blk
+    D[6:, 6:] = np.diag([0.9, 0.3, 0.0])
+    T = rng.standard_normal((9, 9))
+    jordan = 0.95 * np.eye(4) + np.diag([1.0, 1.0, 1.0], 1)
+    jordan[3, 0] = 1e-14
+    for Phi, modal in ((T @ D @ np.linalg.inv(T), True), (jordan, False)):
+        assert (monolithic._modes(Phi) is not None) is modal
+        k = Phi.shape[0]
+        Gamma, C = rng.standard_normal((k, 3)), rng.standard_normal((2, k))
+        W = rng.standard_normal((n, 3))
+        ref = _loop(Phi, Gamma, W, C)
+        Y = march(Phi, Gamma, W, C)
+        assert Y.shape == (2, n + 1)
+        assert np.max(np.abs(Y - ref)) <= 1e-12 * np.max(np.abs(ref))
+
+
+@pytest.mark.parametrize("substeps", [0, 2.5, True, "4", None])
+def test_bad_substeps(substeps):
+    with pytest.raises(MonolithicError, match="substeps"):
+        monolithic.simulate(stop_time=0.01, substeps=substeps)
+
+
+
+@pytest.mark.parametrize("m", [1, 3])
+def test_stacked_samples(m):
+    """Row k holds u_{Sk}, ..., u_{Sk+S} (input index fastest), also for a
+    single input (a length-1 axis, whose stride numpy leaves arbitrary)."""
+    S, n = 4, 6
+    U = np.arange(m * (S * n + 1), dtype=float).reshape(m, S * n + 1)
+    W = monolithic._stacked_samples(U[:m], S)
+    ref = np.array([np.concatenate([U[:, S * k + j] for j in range(S + 1)]) for k in range(n)])
+    assert np.array_equal(W, ref)
+
+
+def test_single_active_input():
+    """Flat road, no unbalance, a force on one wheel only: one input."""
+    case = case_parameters(100.0, "none", 0.0, 1)
+    kw = dict(stop_time=1.0, step=1e-3, outputs=[TORQUE, XL, TIE],
+              extra_inputs=lambda t: {"tire_left.Fx_ext": 100.0 * np.sin(60.0 * t)})
+    _, ref = forced_response_reference(case, **kw)
+    _, y = monolithic.simulate(None, case, **kw)
+    assert_same(y, ref, kw["outputs"])
