@@ -67,6 +67,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import operator
 import os
 import sys
 
@@ -368,8 +369,12 @@ class TableSlave(Fmi2Slave):
             groups.setdefault((moved, var.kind), []).append((var.name, pos[vr]))
 
         def table(keys):
+            # (names, positions, names' values of a dict: a tuple, or the
+            # value itself for one name -- numpy broadcasts it)
             rows = [row for key in keys for row in groups.get(key, ())]
-            return [r[0] for r in rows], np.array([r[1] for r in rows], dtype=np.intp)
+            names = [r[0] for r in rows]
+            return (names, np.array([r[1] for r in rows], dtype=np.intp),
+                    operator.itemgetter(*names) if names else None)
 
         kinds = ("in", "out", "par")
         self._real_in = table([("in", "Real")])
@@ -385,10 +390,10 @@ class TableSlave(Fmi2Slave):
         """Inputs from the value arrays into ``self.values``: the host sets
         them there (the loader does, without calling the slave)."""
         vals = self.values
-        names, idx = self._real_in
+        names, idx, _ = self._real_in
         if names:
             vals.update(zip(names, self.real[idx].tolist()))
-        for (names, idx), conv in ((self._int_in, int), (self._bool_in, bool)):
+        for (names, idx, _), conv in ((self._int_in, int), (self._bool_in, bool)):
             if names:
                 vals.update(zip(names, map(conv, self.ints[idx].tolist())))
 
@@ -396,11 +401,11 @@ class TableSlave(Fmi2Slave):
         """``self.values`` into the value arrays, where the host reads them:
         what the slave computes (outputs, locals), or ``everything``."""
         vals = self.values
-        for (names, idx), arr in (
+        for (names, idx, values), arr in (
                 (self._real_all if everything else self._real_out, self.real),
                 (self._int_all if everything else self._int_out, self.ints)):
             if names:
-                arr[idx] = [vals[n] for n in names]
+                arr[idx] = values(vals)
 
     @property
     def _stale(self):
