@@ -24,6 +24,17 @@ Coordinates: 48; constraints: 2 x (3 + 3 + 4) + 5 = 25; independent: 23.
 Conditions: ``standing`` (tire contact springs, the paper's modal test),
 ``rolling`` (no contact springs: the tire FMU supplies wheel forces),
 ``spmd`` (no contact springs, rack locked, as on a K&C rig).
+
+Linearization point (``build_suspension(..., linearization=...)``):
+``design`` (default) linearizes at the design positions with undeflected
+bushings, which is not an equilibrium (the strut spring preload exceeds the
+wheel load); ``equilibrium`` solves the exact static equilibrium
+``Phi(q) = 0``, ``Q^e(q) + f - Phi_q^T lambda = 0`` under the strut preload
+and the static wheel load (the tire contact spring's preload when
+standing, a vertical dead load ``tire.wheel_load_N`` at each contact patch
+otherwise) and linearizes there with the full tangent
+``K_t = K_elements + sum_k lambda_k Phi_k,qq`` (+ the dead loads' lever
+arms), see :meth:`fmus.suspension.multibody.Model.assemble`.
 """
 
 from __future__ import annotations
@@ -34,14 +45,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from .multibody import (AxialSpring, Body, Bushing, ContactSpring, Fixed,
-                        Model, MultibodyError, Spherical, Translational,
-                        Universal)
+                        Model, MultibodyError, PointLoad, Spherical,
+                        Translational, Universal)
 from .vehicle import VehicleError, default_vehicle, get
 
-__all__ = ["SIDES", "CONDITIONS", "Suspension", "build_suspension", "mirror"]
+__all__ = ["SIDES", "CONDITIONS", "LINEARIZATIONS", "Suspension", "build_suspension",
+           "mirror", "design_residual"]
 
 SIDES = ("left", "right")
 CONDITIONS = ("standing", "rolling", "spmd")
+LINEARIZATIONS = ("design", "equilibrium")
+_COORDS = ("x", "y", "z", "rx", "ry", "rz")
 _SIGN = {"left": 1.0, "right": -1.0}
 _KNUCKLE_PARTS = ("spindle", "upright", "strut", "wheel", "tire")
 
@@ -100,13 +114,53 @@ class Suspension:
         ``left``/``right`` -> :class:`SideInfo`.
     rack, subframe : int
         Body indices.
+    linearization : str
+        ``design`` or ``equilibrium`` (module docstring).
+    operating_point : Configuration
+        Where the linear model is taken: ``model.ref`` (design) or the
+        static equilibrium.
+    equilibrium : fmus.suspension.multibody.Equilibrium or None
+        The solved equilibrium (``linearization="equilibrium"`` only).
     """
 
-    def __init__(self, vehicle, condition):
+    def __init__(self, vehicle, condition, linearization="design"):
         self.vehicle, self.condition = vehicle, condition
+        self.linearization = linearization
         self.model = Model()
         self.sides = {}
         self._build()
+        self.operating_point = self.model.ref
+        self.equilibrium = None
+
+    def static_loads(self):
+        """Dead loads of the static wheel load: none standing (the contact
+        spring carries it as preload), else ``tire.wheel_load_N`` upward
+        at each contact patch [N]."""
+        if self.condition == "standing":
+            return []
+        W = self.vehicle["tire"]["wheel_load_N"]
+        return [PointLoad(self.sides[s].contact_patch, np.array([0.0, 0.0, W]))
+                for s in SIDES]
+
+    def solve_equilibrium(self):
+        """Solve the static equilibrium and make it the operating point."""
+        self.equilibrium = self.model.solve_equilibrium(self.static_loads())
+        self.operating_point = self.equilibrium.cfg
+        return self.equilibrium
+
+    def assemble(self):
+        """The linear model at the operating point: Eq. 4's ``K`` at the
+        design position, the full tangent at the equilibrium."""
+        if self.equilibrium is None:
+            return self.model.assemble()
+        return self.model.assemble(self.equilibrium.cfg, self.equilibrium.lam,
+                                   self.static_loads())
+
+    def knuckle_displacement(self, side="left"):
+        """Knuckle cm displacement from the design position to the
+        operating point [m] (global axes)."""
+        k = self.sides[side].knuckle
+        return self.operating_point.r[k] - self.model.ref.r[k]
 
     def _build(self):
         v, mdl = self.vehicle, self.model
@@ -251,7 +305,8 @@ class Suspension:
         return kpi, caster, (patch[1] - g[1]) * s, g[0] - patch[0]
 
 
-def build_suspension(vehicle=None, condition="standing") -> Suspension:
+def build_suspension(vehicle=None, condition="standing",
+                     linearization="design") -> Suspension:
     """Build the McPherson model from a vehicle data set.
 
     Parameters
@@ -260,6 +315,9 @@ def build_suspension(vehicle=None, condition="standing") -> Suspension:
         Validated data set (:func:`fmus.suspension.vehicle.load_vehicle`);
         default: the shipped vehicle.
     condition : {"standing", "rolling", "spmd"}
+    linearization : {"design", "equilibrium"}
+        Linear model at the design position (default) or at the solved
+        static equilibrium with the full tangent (module docstring).
 
     Raises
     ------
@@ -269,15 +327,42 @@ def build_suspension(vehicle=None, condition="standing") -> Suspension:
     """
     if condition not in CONDITIONS:
         raise VehicleError(f"condition {condition!r}: allowed {', '.join(CONDITIONS)}")
+    if linearization not in LINEARIZATIONS:
+        raise VehicleError(f"linearization {linearization!r}: allowed "
+                           f"{', '.join(LINEARIZATIONS)}")
     vehicle = default_vehicle() if vehicle is None else vehicle
     try:
-        sus = Suspension(vehicle, condition)
+        sus = Suspension(vehicle, condition, linearization)
         # Rolling, nothing but the steering column holds the rack: the
         # steer mechanism is the one zero-stiffness mode allowed.
         sus.model.check_topology(mechanisms=1 if condition == "rolling" else 0)
+        if linearization == "equilibrium":
+            sus.solve_equilibrium()
     except MultibodyError as exc:
         raise VehicleError(f"vehicle model: {exc}") from None
     return sus
+
+
+def design_residual(sus: Suspension) -> dict:
+    """Static imbalance at the design position: the generalized force
+    that no joint reaction can hold, ``Q^e + f - Phi_q^T lambda`` with
+    least-squares ``lambda``, under the strut preload and the wheel load.
+
+    Returns
+    -------
+    dict
+        ``body``, ``coordinate`` (x, y, z [N] or rx, ry, rz [N m]) and
+        ``value`` of the largest entry, and ``max_force_N`` /
+        ``max_moment_Nm`` over all bodies.
+    """
+    mdl = sus.model
+    _, r = mdl.multipliers(mdl.ref, sus.static_loads())
+    # Mirror-image bodies carry the same imbalance: name the first one.
+    i = int(np.flatnonzero(np.abs(r) >= (1.0 - 1e-9) * np.abs(r).max())[0])
+    rr = r.reshape(-1, 6)
+    return {"body": mdl.bodies[i // 6].name, "coordinate": _COORDS[i % 6],
+            "value": float(r[i]), "max_force_N": float(np.abs(rr[:, :3]).max()),
+            "max_moment_Nm": float(np.abs(rr[:, 3:]).max())}
 
 
 def total_mass(vehicle, side="left"):

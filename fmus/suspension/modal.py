@@ -117,6 +117,16 @@ class ModalResult:
 _DIRS = ("x", "y", "z", "roll", "pitch", "yaw")
 
 
+def _operating_point(sus):
+    """Configuration the linear model is taken at (design or equilibrium)."""
+    return getattr(sus, "operating_point", sus.model.ref)
+
+
+def _assemble(sus):
+    """The suspension's linear model at its operating point."""
+    return sus.assemble() if hasattr(sus, "assemble") else sus.model.assemble()
+
+
 def label_mode(sus, q, M, S):
     """Label and phase of a mode shape ``q`` (full coordinates).
 
@@ -141,7 +151,7 @@ def label_mode(sus, q, M, S):
         motion = np.zeros(4)
         for s in ("left", "right"):
             si = sus.sides[s]
-            w = mdl.marker_jacobian(mdl.ref, si.wheel_centre) @ q
+            w = mdl.marker_jacobian(_operating_point(sus), si.wheel_centre) @ q
             rot = q[6 * si.knuckle + 3:6 * si.knuckle + 6]
             # wheel-centre x, z; camber = lateral + roll of the wheel about
             # x at the tire radius; steer = yaw at the tire radius.
@@ -181,7 +191,7 @@ def modal_analysis(sus, method="partition", asm=None, damped=True):
         Also solve the damped (complex) eigenproblem; modes are matched to
         the undamped ones by MAC.
     """
-    asm = sus.model.assemble() if asm is None else asm
+    asm = _assemble(sus) if asm is None else asm
     MD, CD, KD, D = reduce(asm, method)
     w2, Psi = sla.eigh(KD, MD)
     f = np.sqrt(np.clip(w2, 0.0, None)) / (2 * math.pi)

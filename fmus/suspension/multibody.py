@@ -41,7 +41,7 @@ __all__ = [
     "MultibodyError", "skew", "Body", "Marker", "Configuration", "Model",
     "Spherical", "Universal", "Revolute", "Cylindrical", "Translational",
     "PointOnLine", "Fixed", "Bushing", "AxialSpring", "ContactSpring",
-    "PointLoad", "Assembly",
+    "PointLoad", "Assembly", "Equilibrium",
 ]
 
 GROUND = None  #: body index used for ground (no coordinates)
@@ -518,6 +518,33 @@ class Bushing(_Element):
             model.rotation_rows(self.mj.body) - model.rotation_rows(self.mi.body))
         return -Gam.T @ (self.K @ e)
 
+    def deflection_stiffness(self, model, cfg, h=1e-6):
+        """Stiffness (n, n) of a deflected bushing's load turning with its
+        frame and lever arms: symmetric part of ``-dQ/dq - G^T K G``.
+
+        ``Q = -Gamma^T K e`` and :meth:`stiffness_damping` keeps only
+        ``Gamma^T K Gamma`` (exact when undeflected, Eq. 4); the rest,
+        ``-(d Gamma^T/dq) K e``, involves the derivative of the inverse
+        right Jacobian of the rotation vector.  It is taken here by central
+        differences of the exact force over the (at most 12) coordinates of
+        the two bodies, step ``h`` [m, rad]: truncation ~h^2 |K e|,
+        round-off ~eps |K e| / h, both below 1e-6 of the bushing's rates.
+        Zero for an undeflected bushing.
+        """
+        n = model.n
+        Kd = np.zeros((n, n))
+        if not np.any(self.deflection(cfg)):
+            return Kd
+        cols = [6 * b + k for b in (self.mi.body, self.mj.body) if b is not None
+                for k in range(6)]
+        for c in cols:
+            dq = np.zeros(n)
+            dq[c] = h
+            Kd[:, c] = -(self.force(model, cfg.update(dq)) -
+                         self.force(model, cfg.update(-dq))) / (2.0 * h)
+        Kd -= self.stiffness_damping(model, cfg)[0]
+        return 0.5 * (Kd + Kd.T)
+
     def element_force(self, model, cfg):
         """Force on body j in the bushing frame [N, N m] (linearized)."""
         return -self.K @ self.deflection(cfg)
@@ -689,6 +716,17 @@ class Assembly:
     joint_rows: dict
 
 
+@dataclass
+class Equilibrium:
+    """A static equilibrium: configuration, multipliers (m,), Newton
+    iterations and the largest force residual [N] of each iteration."""
+
+    cfg: Configuration
+    lam: np.ndarray
+    iterations: int
+    residuals: list
+
+
 class Model:
     """A multibody system: bodies, joints and elastic elements.
 
@@ -811,9 +849,10 @@ class Model:
         lam : array_like (m,), optional
             Lagrange multipliers at ``cfg``.  Given, ``K`` is the full
             tangent of Eq. 3: element tangent (with preload geometric
-            stiffness) plus the joint-reaction geometric stiffness
-            ``sum_k lam_k Phi_k,qq`` (:meth:`joint_stiffness`).  None
-            (default): the element tangent only, Eq. 4's ``K``.
+            stiffness and that of deflected bushings,
+            :meth:`Bushing.deflection_stiffness`) plus the joint-reaction
+            geometric stiffness ``sum_k lam_k Phi_k,qq``
+            (:meth:`joint_stiffness`).  None (default): Eq. 4's ``K``.
         loads : sequence of PointLoad
             Dead loads whose lever-arm stiffness is added (their forces turn
             with the body through the arm; a dead moment adds none).
@@ -838,6 +877,9 @@ class Model:
         K = 0.5 * (K + K.T)
         if lam is not None:
             K = K + self.joint_stiffness(cfg, lam)
+            for e in self.elements:
+                if isinstance(e, Bushing):
+                    K = K + e.deflection_stiffness(self, cfg)
         for ld in loads:
             K = K + ld.stiffness(self, cfg)
         return Assembly(self.mass_matrix(cfg), C, K, Phi_q, rows)
@@ -890,6 +932,66 @@ class Model:
         for load in loads:
             f += load.generalized(self, cfg)
         return f, phi
+
+    def solve_equilibrium(self, loads=(), cfg: Configuration | None = None, lam=None, *,
+                          force_tol=1e-9, constraint_tol=1e-12,
+                          max_iter=30) -> "Equilibrium":
+        """Exact static equilibrium (Eq. 1-3) by Newton-Raphson with the
+        full tangent of :meth:`assemble` and the exact configuration update.
+
+        Each iteration solves
+        ``[K_t Phi_q^T; Phi_q 0][dq; dlam] = [r_f; -Phi]`` with the force
+        residual ``r_f`` of :meth:`residual` and ``K_t`` the full tangent
+        (elements, joint reactions, dead-load arms); ``K_t`` omits only the
+        skew half-moment part, which is proportional to ``r_f`` and so keeps
+        the convergence quadratic.
+
+        Parameters
+        ----------
+        loads : sequence of PointLoad
+            Dead loads [N, N m].
+        cfg, lam : optional
+            Start (default: the reference configuration and least-squares
+            multipliers, :meth:`multipliers`).
+        force_tol : float
+            Tolerance on the largest force residual, relative to the largest
+            elastic or applied generalized force [-].
+        constraint_tol : float
+            Tolerance on the largest constraint violation [m or -].
+        max_iter : int
+
+        Raises
+        ------
+        MultibodyError
+            No convergence within ``max_iter`` iterations, or a singular
+            tangent.
+        """
+        cfg = self.ref if cfg is None else cfg
+        if lam is None:
+            lam = self.multipliers(cfg, loads)[0]
+        lam = np.asarray(lam, dtype=float)
+        history = []
+        for it in range(max_iter + 1):
+            r_f, phi = self.residual(cfg, lam, loads)
+            scale = max(1.0, np.abs(self.elastic_force(cfg)).max(initial=0.0),
+                        max((np.abs(ld.force).max() for ld in loads), default=0.0))
+            rf, rc = np.abs(r_f).max(initial=0.0), np.abs(phi).max(initial=0.0)
+            history.append(rf)
+            if not (np.isfinite(rf) and np.isfinite(rc)):
+                break
+            if rf <= force_tol * scale and rc <= constraint_tol:
+                return Equilibrium(cfg, lam, it, history)
+            if it == max_iter:
+                break
+            asm = self.assemble(cfg, lam, loads)
+            m = asm.Phi_q.shape[0]
+            A = np.block([[asm.K, asm.Phi_q.T], [asm.Phi_q, np.zeros((m, m))]])
+            x = _solve_checked(A, np.concatenate([r_f, -phi]), "static equilibrium (Newton)")
+            cfg = cfg.update(x[:self.n], exact=True)
+            lam = lam + x[self.n:]
+        raise MultibodyError(
+            f"static equilibrium: Newton-Raphson did not converge in {max_iter} iterations "
+            f"(force residual {rf:.3g} N, constraint residual {rc:.3g})")
 
     def solve_static(self, f, cfg: Configuration | None = None, asm: Assembly | None = None):
         """Eq. 4: ``[K Phi_q^T; Phi_q 0][dq; lambda] = [f; 0]``.

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .modal import partition
+from .modal import _assemble, _operating_point, partition
 
 __all__ = ["StateSpaceModel", "state_space_matrices", "to_statespace", "input_names",
            "output_names", "INPUTS", "OUTPUTS"]
@@ -113,7 +113,7 @@ def _input_map(sus):
     cols = []
     for s in ("left", "right"):
         si = sus.sides[s]
-        B = mdl.marker_jacobian(mdl.ref, si.wheel_centre)
+        B = mdl.marker_jacobian(_operating_point(sus), si.wheel_centre)
         R = mdl.rotation_rows(si.knuckle)
         cols += [B[k] for k in range(3)] + [R[k] for k in range(3)]
     rack = np.zeros(mdl.n)
@@ -125,7 +125,7 @@ def _input_map(sus):
 def state_space_matrices(sus, asm=None) -> StateSpaceModel:
     """A, B, C, D of Eq. 13 for a built suspension (any condition)."""
     mdl = sus.model
-    asm = mdl.assemble() if asm is None else asm
+    asm = _assemble(sus) if asm is None else asm
     Dm, v_idx, _ = partition(asm.Phi_q)
     n, k = Dm.shape
     MD, CD, KD = Dm.T @ asm.M @ Dm, Dm.T @ asm.C @ Dm, Dm.T @ asm.K @ Dm
@@ -145,7 +145,7 @@ def state_space_matrices(sus, asm=None) -> StateSpaceModel:
 
     for s in ("left", "right"):
         si = sus.sides[s]
-        Bw = mdl.marker_jacobian(mdl.ref, si.wheel_centre)
+        Bw = mdl.marker_jacobian(_operating_point(sus), si.wheel_centre)
         for c in range(3):
             out(Bw[c] @ Pq)
         for c in range(3):

@@ -63,7 +63,7 @@ def summary(vehicle, path):
     """Dictionary summary of a validated data set and its model."""
     import numpy as np
 
-    from fmus.suspension.mcpherson import build_suspension, total_mass
+    from fmus.suspension.mcpherson import build_suspension, design_residual, total_mass
 
     sus = build_suspension(vehicle, "standing")
     mdl = sus.model
@@ -86,6 +86,7 @@ def summary(vehicle, path):
         "joints": [j.name for j in mdl.joints],
         "elements": [e.name for e in mdl.elements],
         "conditions_checked": ["standing", "rolling"],
+        "design_static_residual": design_residual(sus),
     }
 
 
@@ -109,3 +110,7 @@ def run_check(args):
           f"{s['independent']} independent")
     print(f"  {len(s['joints'])} joints, {len(s['elements'])} elastic elements; "
           "builds in the standing and rolling conditions")
+    r = s["design_static_residual"]
+    unit = "N" if r["coordinate"] in ("x", "y", "z") else "N m"
+    print(f"  static residual at the design position (standing): {r['value']:.1f} {unit} "
+          f"on {r['body']} {r['coordinate']} (the design position is not an equilibrium)")
