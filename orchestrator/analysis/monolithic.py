@@ -29,7 +29,8 @@ times per output step h, so their interpolation error is
 far below the co-simulation errors it is used to measure.  Over a sub-step
 ``h_s = h / S``, with ``u`` going linearly from ``u_0`` to ``u_1``,
 
-    [x(h_s); u(h_s); u_1 - u_0] = expm([[A h_s, B h_s, 0], [0, 0, I], [0, 0, 0]]) [x_0; u_0; u_1 - u_0]
+    [x(h_s); u(h_s); u_1 - u_0] = expm(M) [x_0; u_0; u_1 - u_0],
+    M = [[A h_s, B h_s, 0], [0, 0, I], [0, 0, 0]],
 
 gives ``x_1 = Ad x_0 + Bd0 u_0 + Bd1 u_1``.  Composed over the S sub-steps
 of an output step (:func:`foh_discretization`),
