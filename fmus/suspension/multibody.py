@@ -683,13 +683,21 @@ class PointLoad:
     moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def stiffness(self, model, cfg):
-        """Lever-arm stiffness (n, n) of the dead force: its potential
-        ``-F . p`` has the Hessian ``-H(F, s)`` in the body's rotation
-        (see :func:`_arm_hessian`)."""
+        """Stiffness (n, n) of the dead load in the body's rotation.
+
+        The force's potential ``-F . p`` has the Hessian ``-H(F, s)``
+        (:func:`_arm_hessian`).  The dead moment ``M`` has no potential:
+        its generalized force does not change with the pose, while the
+        symmetric tangents of all other forces on the body leave out half
+        their moments, which sum to ``-M`` at equilibrium; ``-1/2 skew(M)``
+        restores the exact (non-symmetric) tangent there.
+        """
         K = np.zeros((model.n, model.n))
         if self.marker.body is not None:
             s = cfg.R[self.marker.body] @ self.marker.local
             _add_arm(K, self.marker.body, -np.asarray(self.force, float), s)
+            c = 6 * self.marker.body + 3
+            K[c:c + 3, c:c + 3] -= 0.5 * skew(np.asarray(self.moment, float))
         return K
 
     def generalized(self, model, cfg):

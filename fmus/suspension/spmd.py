@@ -66,6 +66,7 @@ __all__ = [
     "SpmdError", "ConvergenceError", "LoadPath", "solve_incremental", "solve_exact",
     "design_pad_wrench", "case_loads", "spmd_model", "linear_wheel_rate", "LOAD_CASES",
     "spmd_analysis", "configuration_error", "side_load", "TRAVEL_CASES", "SIDES",
+    "zero_load_compliance",
 ]
 
 
@@ -641,6 +642,41 @@ def linear_wheel_rate(sus, case="parallel_travel"):
     return 1.0 / dz
 
 
+def zero_load_compliance(sus, case, wrench, lam0, eps=1e-7):
+    """Exact tangent of a force case at zero load increment: toe and camber
+    per unit input, left side [rad/N or rad/(N m)].
+
+    Solves the linear problem of the rig at the design state (pad wrench
+    ``wrench`` and multipliers ``lam0`` of :func:`design_pad_wrench`) with
+    the full tangent of Eq. 3 (element tangent, joint reactions
+    ``sum_k lambda_k Phi_k,qq`` and the pad wrench's lever arms)::
+
+        [K_t Phi_q^T; Phi_q 0] [dq/dF; dlambda/dF] = [df/dF; 0]
+
+    ``df/dF`` is the generalized force of a unit input at both patches
+    (:func:`case_loads`).  The angle derivatives along ``dq/dF`` are
+    central differences of :meth:`Suspension.wheel_angles` on the exact
+    update with step ``eps`` (angles are smooth in the pose: error
+    ``O(eps^2)``).
+
+    Returns
+    -------
+    dict
+        ``toe`` and ``camber`` derivatives [rad per N or N m].
+    """
+    model = sus.model
+    ref = model.ref
+    base = case_loads(sus, case, 1.0, wrench)
+    asm = model.assemble(ref, lam0, base(0.0))
+    df = _generalized(model, ref, base(1.0)) - _generalized(model, ref, base(0.0))
+    dq, _ = _kkt_solve(asm.K, asm.Phi_q, df, np.zeros(asm.Phi_q.shape[0]),
+                       f"{case}: zero-load tangent")
+    plus = sus.wheel_angles(ref.update(eps * dq), "left")
+    minus = sus.wheel_angles(ref.update(-eps * dq), "left")
+    d = (np.array(plus) - np.array(minus)) / (2.0 * eps)
+    return {"toe": float(d[0]), "camber": float(d[1])}
+
+
 def _metrics(sus, cfg, side):
     model = sus.model
     si = sus.sides[side]
@@ -715,7 +751,9 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
         side's own input), and ``wheel_rate_N_per_mm`` for travel or
         ``compliance_steer_deg_per_kN`` / ``compliance_camber_deg_per_kN``
         (per 100 N m for the torque) for force cases).  Toe-in, camber top
-        outward and track change outward are positive.
+        outward and track change outward are positive.  Force cases also
+        carry ``zero_load_compliance`` (left side, exact tangent,
+        :func:`zero_load_compliance`).
     """
     unknown = [c for c in cases if c not in LOAD_CASES]
     if unknown:
@@ -750,6 +788,15 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
         load = alpha * amplitude
         entry = {"description": desc, "input": inp, "unit": unit, "amplitude": amplitude,
                  "load": load.tolist()}
+        if not travel_case:
+            # The exact tangent at zero load, next to the np.gradient curves
+            # (whose zero-load value carries the sweep's discretization).
+            tag = "kN" if unit == "N" else "100Nm"
+            per = 1e3 if unit == "N" else 1e2
+            c = zero_load_compliance(sus, case, wrench, lam0)
+            entry["zero_load_compliance"] = {
+                f"steer_deg_per_{tag}": math.degrees(c["toe"]) * per,
+                f"camber_deg_per_{tag}": math.degrees(c["camber"]) * per}
         for side in SIDES:
             rows = [_metrics(sus, c, side) for c in configs]
             curves = {k: np.array([r[k] for r in rows]) for k in rows[0]}
