@@ -1,4 +1,4 @@
-"""Run-up study (issue 3, section 1): signal processing in closed form,
+"""Run-up study: signal processing in closed form,
 linearity in the unbalance mass, the softening option and the CLI.
 
 Co-simulated runs here are short (a 95 -> 135 km/h ramp at 4 m/s2 after
@@ -72,7 +72,7 @@ def test_spectrum_resolution_and_amplitude():
 def test_linear_in_unbalance_mass(fmu_paths):
     # Zero residual: the response is exactly proportional to the added mass.
     res = R.runup_study(fmu_paths, masses_g=(20.0, 60.0), acceleration=4.0, residual_g=0.0,
-                        scheduler="serial", plots=False, **SHORT)
+                        scheduler="serial", **SHORT)
     c20, c60 = res["cases"]
     assert c20["complete"] and c60["complete"]
     assert c60["peak_amplitude"] / c20["peak_amplitude"] == pytest.approx(3.0, rel=0.01)

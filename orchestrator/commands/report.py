@@ -1,6 +1,6 @@
 """``shimmy report``: one self-contained HTML document with every analysis of a
 vehicle (K&C, modes, transfer paths, stability, run-up, Taguchi) to hand
-to colleagues (issue 3, section 5)."""
+to colleagues."""
 
 from __future__ import annotations
 
@@ -111,9 +111,9 @@ class _Scheduler:
 
     def close(self):
         if self.client is not None:
-            from orchestrator.cosim.distributed import _close_local
+            from orchestrator.cosim.distributed import close_local
 
-            _close_local(self.client)
+            close_local(self.client)
             self.client = None
 
 
@@ -125,7 +125,7 @@ def build_report(vehicle, source, png_dir, quick=False, skip=(), scheduler=None,
                  progress=True, log=_say):
     """Run the sections; returns ``(sections, records)`` where records are
     dicts ``key, title, required, status, reason, seconds``."""
-    from orchestrator.report.html import Raw, Section, unavailable
+    from orchestrator.report.html import Raw, unavailable
     from orchestrator.report import sections as rs
 
     sections, records = [], []
@@ -151,9 +151,6 @@ def build_report(vehicle, source, png_dir, quick=False, skip=(), scheduler=None,
                 else:
                     sec = func(vehicle, png_dir, quick=quick)
                 sec.title = title
-            except rs.StudyUnavailable as exc:
-                reason = str(exc)
-                sec = unavailable(title, reason)
             except Exception as exc:  # noqa: BLE001 - the report goes on without it
                 reason = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
                 sec = unavailable(title, f"the analysis failed: {reason}", failed=True)
@@ -163,7 +160,6 @@ def build_report(vehicle, source, png_dir, quick=False, skip=(), scheduler=None,
                 sec.blocks.append(Raw("<details><summary>traceback</summary><pre>"
                                       f"{html.escape(tb)}</pre></details>"))
                 log(f"{title} failed: {reason}")
-        assert isinstance(sec, Section)
         dt = time.perf_counter() - t0
         if sec.status == "ok":
             log(f"[{k}/{n}] {title} done in {dt:.1f} s")

@@ -106,8 +106,8 @@ def _table(cases):
 def run(args):
     import json
 
-    from orchestrator.cosim.files import jsonable
-    from orchestrator.cosim.files import atomic_write_text
+    from orchestrator.cosim.files import atomic_write_text, jsonable
+    from orchestrator.report.runup_plots import runup_pngs
     from orchestrator.studies.runup import runup_study
 
     if args.v_end <= args.v_start:
@@ -119,9 +119,10 @@ def run(args):
     scheduler = "serial" if args.serial else args.scheduler
     res = runup_study(paths, vehicle, args.masses, args.acceleration, args.step,
                       args.residual_g, args.softening, scheduler=scheduler,
-                      progress=args.progress, out_dir=args.out, plots=not args.no_plots,
-                      vehicle_name=os.path.basename(args.vehicle) if args.vehicle else None,
-                      v_start_kmh=args.v_start, v_end_kmh=args.v_end, settle_s=args.settle)
+                      progress=args.progress, v_start_kmh=args.v_start,
+                      v_end_kmh=args.v_end, settle_s=args.settle)
+    pngs = {} if args.no_plots else runup_pngs(
+        res, args.out, os.path.basename(args.vehicle) if args.vehicle else "shipped vehicle")
     rows = _table(res["cases"])
     paper = {"finding": "peak in 13-18 Hz between 100 and 120 km/h",
              "reproduced": all(r["peak_speed_kmh"] is not None
@@ -129,7 +130,7 @@ def run(args):
                                and 13.0 <= r["peak_frequency_hz"] <= 18.0
                                for r in rows if r["peak_amplitude"])}
     summary = {"cases": rows, "settings": res["settings"], "linearity": res["linearity"],
-               "paper": paper, "files": dict(res["files"]),
+               "paper": paper, "files": dict(pngs),
                "vehicle": args.vehicle or "shipped default"}
     os.makedirs(args.out, exist_ok=True)
     tracking = {"cases": [{"unbalance_g": c["unbalance_g"],
@@ -144,7 +145,7 @@ def run(args):
     from orchestrator.report.sections import runup_blocks
     summary["files"]["report_html"] = write_html(
         os.path.join(args.out, "report.html"),
-        html_document("shimmy-cosim run-up", [Section("Run-up", runup_blocks(res))],
+        html_document("shimmy-cosim run-up", [Section("Run-up", runup_blocks(res, pngs))],
                       subtitle=summary["vehicle"]))
     summary["files"]["summary"] = os.path.join(args.out, "summary.json")
     atomic_write_text(summary["files"]["summary"],
@@ -152,24 +153,30 @@ def run(args):
     if args.json:
         print_json(summary)
     else:
-        s = res["settings"]
-        print(f"shimmy runup: {s['speeds_kmh'][0]:g} -> {s['speeds_kmh'][1]:g} km/h at "
-              f"{s['acceleration_mps2']:g} m/s2, flat road, residual {s['residual_g']:g} g, "
-              f"step {1e3 * s['step_s']:g} ms, {s['engine']}, {s['wall_s']:.1f} s wall")
-        print(f"{'mass [g]':>9} {'peak [km/h]':>12} {'freq [Hz]':>10} {'amp [rad/s2]':>13} "
-              f"{'13-18 Hz RMS':>13} {'k_scale':>8}")
-        for r in rows:
-            def fmt(x, f):
-                return format(x, f) if x is not None else "-"
-            print(f"{r['unbalance_g']:>9g} {fmt(r['peak_speed_kmh'], '12.1f')} "
-                  f"{fmt(r['peak_frequency_hz'], '10.2f')} {fmt(r['peak_amplitude'], '13.4g')} "
-                  f"{fmt(r['band_rms_rad_s2'], '13.4g')} {r['k_scale']:8.3f}")
-        print(f"paper ({paper['finding']}): "
-              f"{'reproduced' if paper['reproduced'] else 'NOT reproduced'}")
-        for k, v in summary["files"].items():
-            print(f"{k}: {v}")
+        _print_summary(summary)
     if not all(r["complete"] for r in rows):
         print("shimmy: a run-up case is incomplete: " + "; ".join(
             str(r["failure"]) for r in rows if not r["complete"]), file=sys.stderr)
         return 1
     return 0
+
+
+def _print_summary(summary: dict) -> None:
+    """The terminal summary: settings, one row per mass, the paper check, files."""
+    s = summary["settings"]
+    rows, paper = summary["cases"], summary["paper"]
+    print(f"shimmy runup: {s['speeds_kmh'][0]:g} -> {s['speeds_kmh'][1]:g} km/h at "
+          f"{s['acceleration_mps2']:g} m/s2, flat road, residual {s['residual_g']:g} g, "
+          f"step {1e3 * s['step_s']:g} ms, {s['engine']}, {s['wall_s']:.1f} s wall")
+    print(f"{'mass [g]':>9} {'peak [km/h]':>12} {'freq [Hz]':>10} {'amp [rad/s2]':>13} "
+          f"{'13-18 Hz RMS':>13} {'k_scale':>8}")
+    for r in rows:
+        def fmt(x, f):
+            return format(x, f) if x is not None else "-"
+        print(f"{r['unbalance_g']:>9g} {fmt(r['peak_speed_kmh'], '12.1f')} "
+              f"{fmt(r['peak_frequency_hz'], '10.2f')} {fmt(r['peak_amplitude'], '13.4g')} "
+              f"{fmt(r['band_rms_rad_s2'], '13.4g')} {r['k_scale']:8.3f}")
+    print(f"paper ({paper['finding']}): "
+          f"{'reproduced' if paper['reproduced'] else 'NOT reproduced'}")
+    for k, v in summary["files"].items():
+        print(f"{k}: {v}")

@@ -11,7 +11,6 @@ from orchestrator.commands import (
     CliError,
     add_json_option,
     add_vehicle_option,
-    fmu_paths_arg,
     load_vehicle_arg,
     number,
     print_json,
@@ -25,6 +24,8 @@ def _errors():
 
     return (TaguchiStudyError, MasterError, DistributedError)
 
+
+ERRORS = _errors()
 
 DEFAULT_OUT = os.path.join("out", "taguchi")
 
@@ -86,9 +87,10 @@ def register(subparsers):
 
 
 def run(args):
-    from orchestrator.cosim.files import jsonable
-    from orchestrator.cosim.files import atomic_write_text
-    from orchestrator.studies.taguchi_study import effects_png, run_study
+    from orchestrator.cosim.files import atomic_write_text, jsonable
+    from orchestrator.report.runup_plots import comparison_png
+    from orchestrator.report.taguchi_plots import effects_png
+    from orchestrator.studies.taguchi_study import run_study
 
     if args.confirm_time < 2.0 and not args.no_confirm:
         raise CliError(f"--confirm-time {args.confirm_time:g}: allowed >= 2 s (two 2 s "
@@ -113,8 +115,6 @@ def run(args):
     if not args.no_plots:
         files["effects_png"] = effects_png(rep, os.path.join(args.out, "taguchi_effects.png"))
         if rep.get("_spectra") is not None:
-            from orchestrator.studies.runup import comparison_png
-
             sp = rep["_spectra"]
             files["confirmation_png"] = comparison_png(
                 sp["before"], sp["after"], os.path.join(args.out, "confirmation.png"),

@@ -64,7 +64,8 @@ import traceback as _traceback
 from dataclasses import dataclass
 
 __all__ = ["DistributedError", "TaskError", "TaskFailure", "run_tasks", "summarize_args",
-           "add_scheduler_options", "scheduler_from_args", "local_client", "SERIAL"]
+           "add_scheduler_options", "scheduler_from_args", "local_client", "close_local",
+           "SERIAL"]
 
 #: The ``scheduler`` value selecting the in-process loop.
 SERIAL = "serial"
@@ -318,7 +319,7 @@ def run_tasks(func, args_list, scheduler=None, workers=None, progress=True, retr
             try:
                 results, failures = _run_client(client, func, tasks, retries, bar)
             finally:
-                _close_local(client)
+                close_local(client)
         elif isinstance(scheduler, str):
             client = _connect(scheduler.strip())
             try:
@@ -338,7 +339,8 @@ def run_tasks(func, args_list, scheduler=None, workers=None, progress=True, retr
     return results
 
 
-def _close_local(client):
+def close_local(client) -> None:
+    """Close a client of :func:`local_client` and the cluster it started."""
     cluster = client.cluster
     try:
         client.close()

@@ -1,5 +1,6 @@
-"""The sections of ``shimmy report`` (issue 3, section 5), one builder per
-analysis.  Each ``*_section(vehicle, ...)`` computes and returns a
+"""The sections of ``shimmy report``, one builder per analysis.
+
+Each ``*_section(vehicle, ...)`` computes and returns a
 :class:`orchestrator.report.html.Section`; the ``*_blocks(result, ...)``
 functions only render an existing result, so a study command can write
 its own self-contained report from the result it already has::
@@ -7,14 +8,16 @@ its own self-contained report from the result it already has::
     from orchestrator.report.html import Section, html_document, write_html
     from orchestrator.report.sections import runup_blocks
 
-    res = runup.runup_study(paths, vehicle, out_dir=args.out, ...)
+    res = runup.runup_study(paths, vehicle, ...)
+    pngs = runup_plots.runup_pngs(res, args.out)
     write_html(os.path.join(args.out, "runup.html"),
-               html_document("Run-up", [Section("Run-up", runup_blocks(res))]))
+               html_document("Run-up", [Section("Run-up", runup_blocks(res, pngs))]))
 
-PNG plots are written into a scratch folder ``png_dir`` by the existing
-plot functions and embedded by :mod:`orchestrator.report.html`; nothing else is
-left on disk.  ``quick=True`` selects coarse settings (tests, a first
-look); the report says so.
+PNG plots are written into a scratch folder ``png_dir`` by the plot
+functions of :mod:`orchestrator.report` and embedded by
+:mod:`orchestrator.report.html`; nothing else is left on disk.
+``quick=True`` selects coarse settings (tests, a first look); the report
+says so.
 """
 
 from __future__ import annotations
@@ -37,8 +40,7 @@ from orchestrator.report.html import (
 
 __all__ = ["QUICK", "FULL", "vehicle_section", "kc_section", "kc_blocks", "modes_section",
            "transfer_section", "transfer_blocks", "stability_section", "stability_blocks",
-           "runup_section", "runup_blocks", "taguchi_section", "taguchi_blocks",
-           "StudyUnavailable"]
+           "runup_section", "runup_blocks", "taguchi_section", "taguchi_blocks"]
 
 #: Settings per mode (``--quick`` or not).
 FULL = {
@@ -60,11 +62,6 @@ QUICK = {
               "v_end_kmh": 140.0, "settle_s": 1.5, "hold_s": 0.25},
     "taguchi": {"confirm": False, "agreement_runs": ()},
 }
-
-
-class StudyUnavailable(Exception):
-    """A study that cannot run here (its module is missing or lacks the
-    entry point): the section says "not available" (not a failure)."""
 
 
 def _words(x):
@@ -127,19 +124,17 @@ def _vec(x):
 # --------------------------------------------------------------------- K&C
 def kc_section(vehicle, png_dir, quick=False):
     from fmus.suspension import spmd
-    from orchestrator.report.spmd import write_plots
 
     s = QUICK if quick else FULL
     res = spmd.spmd_analysis(vehicle, n_increments=s["spmd_increments"])
-    pngs = write_plots(res, png_dir)
+    pngs = spmd.write_plots(res, png_dir)
     return Section("K&C (SPMD rig)", kc_blocks(res, pngs))
 
 
 def kc_blocks(result, pngs=(), fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
     """Tables (rows at fractions of each case's amplitude, both sides;
     as ``shimmy spmd``) and the per-case PNGs."""
-    from fmus.suspension.spmd import side_load as _side_load
-    from orchestrator.report.spmd import COLUMNS, rate_key as _rate_key
+    from fmus.suspension.spmd import _COLUMNS, _rate_key, _side_load
 
     blocks = [Paragraph(
         f"Quasi-static K&C on the SPMD rig model (body fixed, rack locked), "
@@ -157,7 +152,8 @@ def kc_blocks(result, pngs=(), fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
                     "compliance_steer_deg_per_kN": "compliance steer [deg/kN]",
                     "compliance_steer_deg_per_100Nm": "compliance steer [deg/100 N m]"}[rk]
         cols = [("load", f"{e['input']} [{e['unit']}]", ".1f")] + \
-               [(k, f"{h} [{u}]", f".{d}f") for k, h, u, d in COLUMNS] + \
+               [(k, f"{h} [{u}]", re.search(r"\.\d+f", f).group()) for k, h, u, f in
+                _COLUMNS] + \
                [(rk, rate_hdr, ".3f")]
         load = np.asarray(e["load"])
         rows = []
@@ -305,37 +301,26 @@ def stability_blocks(res, png=None, fmax_hz=60.0):
 
 
 # ------------------------------------------------------------------ run-up
-def _study_module(name):
-    import importlib
-
-    full = f"orchestrator.studies.{name}"
-    try:
-        return importlib.import_module(full)
-    except ModuleNotFoundError as exc:
-        if exc.name in (full, "orchestrator.studies"):
-            raise StudyUnavailable(f"module {full} is not installed") from None
-        raise
-
-
 def runup_section(vehicle, png_dir, quick=False, scheduler="serial", progress=False,
                   fmu_paths=None, log=None):
-    mod = _study_module("runup")
-    study = getattr(mod, "runup_study", None)
-    if study is None:
-        raise StudyUnavailable("orchestrator.studies.runup has no runup_study()")
+    from orchestrator.report.runup_plots import runup_pngs
+    from orchestrator.studies.runup import runup_study
+
     if fmu_paths is None:
         from orchestrator.cosim.fmu_cache import ensure_fmus
 
         fmu_paths = ensure_fmus(log=log)
     s = QUICK if quick else FULL
-    res = study(fmu_paths, vehicle, scheduler=scheduler, progress=progress, out_dir=png_dir,
-                vehicle_name=vehicle["vehicle"]["name"], **s["runup"])
-    return Section("Run-up", runup_blocks(res))
+    res = runup_study(fmu_paths, vehicle, scheduler=scheduler, progress=progress,
+                      **s["runup"])
+    pngs = runup_pngs(res, png_dir, vehicle["vehicle"]["name"])
+    return Section("Run-up", runup_blocks(res, pngs))
 
 
-def runup_blocks(res):
+def runup_blocks(res, pngs=None):
     """Table (per mass: peak speed, frequency, amplitude), the paper's
-    window check, contour, tracking and spectrum plots of a
+    window check and the contour, tracking, spectrum and time plots
+    ``pngs`` (:func:`orchestrator.report.runup_plots.runup_pngs`) of a
     :func:`orchestrator.studies.runup.runup_study` result."""
     st = dict(res.get("settings", {}))
     m = re.match(r"<Client: '([^']+)'", str(st.get("engine", "")))
@@ -385,7 +370,7 @@ def runup_blocks(res):
             f"per effective gram spread {100 * lin['amplitude_per_gram_spread']:.2f} % over "
             "the masses (the linear model keeps the peak speed; see the softening option of "
             "the run-up study)."))
-    files = res.get("files") or {}
+    files = pngs or {}
     for key, cap in (("campbell_png", "Speed-frequency contour (waterfall) with the wheel "
                                       "order, like the paper's Figure 4"),
                      ("tracking_png", "First-order tracking against speed per mass, like "
@@ -400,15 +385,12 @@ def runup_blocks(res):
 # ----------------------------------------------------------------- Taguchi
 def taguchi_section(vehicle, png_dir, quick=False, scheduler="serial", progress=False,
                     log=None):
-    mod = _study_module("taguchi_study")
-    study = getattr(mod, "run_study", None)
-    if study is None:
-        raise StudyUnavailable("orchestrator.studies.taguchi_study has no run_study()")
+    from orchestrator.report.taguchi_plots import effects_png
+    from orchestrator.studies.taguchi_study import run_study
+
     s = QUICK if quick else FULL
-    rep = study(vehicle, scheduler=scheduler, progress=progress, log=log, **s["taguchi"])
-    png = None
-    if hasattr(mod, "effects_png"):
-        png = mod.effects_png(rep, _png(png_dir, "taguchi_effects.png"))
+    rep = run_study(vehicle, scheduler=scheduler, progress=progress, log=log, **s["taguchi"])
+    png = effects_png(rep, _png(png_dir, "taguchi_effects.png"))
     blocks = taguchi_blocks(rep, png)
     if quick and not rep.get("confirmation"):
         blocks.insert(1, Note("Confirmation co-simulation skipped with --quick.", "warning"))

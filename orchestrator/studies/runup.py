@@ -4,13 +4,14 @@ the 120 km/h ISO D case (Figure 10), co-simulated through the FMUs.
 Run-up
 ------
 The shipped shimmy system (suspension, two tires, road, steering FMUs,
-:func:`orchestrator.system.shimmy_system`) on a flat road (road class
+:func:`orchestrator.shimmy.system.shimmy_system`) on a flat road (road class
 ``"none"``: the dynamometer rollers), hands off, with a static unbalance on
 the left wheel.  The Road FMU's speed ramp drives it:
 
-* ``settle_s`` = 2 s at 40 km/h (the hands-off system is stable above
-  39.4 km/h only, so its start transient at 40 km/h is barely damped; the
-  analysis starts after it and at a wheel-order frequency it rejects);
+* ``settle_s`` = 2 s at 40 km/h (the hands-off steer mode is only lightly
+  damped at low speed, see ``shimmy stability``, so its start transient
+  decays slowly; the analysis starts after it and at a wheel-order
+  frequency it rejects);
 * 40 -> 140 km/h at a constant acceleration, :data:`DEFAULT_ACCELERATION`
   = 0.75 m/s2 (2.7 km/h per s; 37.0 s of ramp).  The paper does not give
   its rate.  At 0.75 m/s2 the wheel-order frequency sweeps at
@@ -92,13 +93,13 @@ steering input (the paper's numerical case), steering-wheel rotational
 acceleration at 160 Hz, its spectrum (as above) and its 13-18 Hz band RMS
 (:func:`orchestrator.shimmy.signals.band_metrics`, the main job's metric).
 :func:`compare_spectra` runs it for two vehicle data sets (before/after an
-optimization) and draws both spectra (Figure 10).
+optimization); :mod:`orchestrator.report.runup_plots` draws the study's
+figures (Figures 3-5 and both spectra of Figure 10).
 """
 
 from __future__ import annotations
 
 import math
-import os
 import time as _time
 from fractions import Fraction
 
@@ -110,8 +111,7 @@ __all__ = ["DEFAULT_MASSES_G", "DEFAULT_ACCELERATION", "DEFAULT_RESIDUAL_G", "FS
            "NFFT", "SOFTENING_KEY", "wheel_order_hz", "resample", "spectrum", "order_track",
            "track_vs_speed", "peak", "campbell", "effective_unbalance", "runup_case",
            "runup_args", "linear_order_response", "equivalent_stiffness", "softened_vehicle",
-           "runup_study", "iso_d_case", "compare_spectra", "RunupError",
-           "time_png", "campbell_png", "tracking_png", "spectrum_png", "comparison_png"]
+           "runup_study", "iso_d_case", "compare_spectra", "RunupError"]
 
 DEFAULT_MASSES_G = (0.0, 20.0, 40.0, 60.0, 80.0)
 V_START_KMH, V_END_KMH = 40.0, 140.0
@@ -496,10 +496,11 @@ def _run_tasks(func, args_list, scheduler=None, progress=False):
 def runup_study(fmu_paths, vehicle=None, masses_g=DEFAULT_MASSES_G,
                 acceleration=DEFAULT_ACCELERATION, step=DEFAULT_STEP,
                 residual_g=DEFAULT_RESIDUAL_G, softening=None, scheduler=None,
-                progress=False, out_dir=None, plots=True, vehicle_name=None, **case_kw):
+                progress=False, **case_kw):
     """The unbalance-mass sweep: one :func:`runup_case` per mass, as
-    independent tasks (:func:`orchestrator.cosim.distributed.run_tasks`).  Writes the PNGs into ``out_dir``.
-    Returns ``{"cases": [...], "settings": {...}, "files": {...}}``."""
+    independent tasks (:func:`orchestrator.cosim.distributed.run_tasks`).
+    Returns ``{"cases": [...], "settings": {...}, "linearity": ...}``; the
+    plots are drawn by :mod:`orchestrator.report.runup_plots`."""
     masses = [float(m) for m in masses_g]
     if not masses or any(not (math.isfinite(m) and m >= 0) for m in masses):
         raise RunupError(f"masses {masses_g!r}: allowed one or more values >= 0 g")
@@ -515,16 +516,7 @@ def runup_study(fmu_paths, vehicle=None, masses_g=DEFAULT_MASSES_G,
                 "sampling_hz": FS_OUT, "nfft": NFFT, "resolution_hz": FS_OUT / NFFT,
                 "tracking_window_s": TRACK_WINDOW_S, "softening_per_mm": softening,
                 "engine": engine, "wall_s": wall}
-    result = {"cases": cases, "settings": settings, "files": {}}
-    result["linearity"] = linearity(cases)
-    if out_dir and plots:
-        title = vehicle_name or "shipped vehicle"
-        result["files"] = {
-            "time_png": time_png(cases, os.path.join(out_dir, "time.png"), title),
-            "campbell_png": campbell_png(cases, os.path.join(out_dir, "campbell.png"), title),
-            "tracking_png": tracking_png(cases, os.path.join(out_dir, "tracking.png"), title),
-            "spectrum_png": spectrum_png(cases, os.path.join(out_dir, "spectrum.png"), title)}
-    return result
+    return {"cases": cases, "settings": settings, "linearity": linearity(cases)}
 
 
 def linearity(cases):
@@ -584,189 +576,16 @@ def iso_d_case(vehicle=None, fmu_paths=None, speed_kmh=120.0, duration_s=NFFT / 
             "failure": None if res.failure is None else str(res.failure), "wall_s": wall}
 
 
-def compare_spectra(vehicle_before, vehicle_after, path=None, fmu_paths=None,
-                    labels=("before optimization", "after optimization"), **kw):
+def compare_spectra(vehicle_before, vehicle_after, fmu_paths=None, **kw):
     """Figure 10: :func:`iso_d_case` for two data sets (same road, seed and
-    settings ``kw``), both spectra in one PNG at ``path`` (if given).
-    Returns ``before``, ``after`` (the two cases without their time
-    records), ``band_reduction`` and ``reduction_15hz`` (fractions, positive
-    = lower after), ``png``."""
+    settings ``kw``).  Returns ``before``, ``after`` (the two cases without
+    their time records), ``band_reduction`` and ``reduction_15hz``
+    (fractions, positive = lower after); both spectra in one PNG:
+    :func:`orchestrator.report.runup_plots.comparison_png`."""
     before = iso_d_case(vehicle_before, fmu_paths=fmu_paths, **kw)
     after = iso_d_case(vehicle_after, fmu_paths=fmu_paths, **kw)
     out = {"before": {k: v for k, v in before.items() if k not in ("t160", "accel160")},
            "after": {k: v for k, v in after.items() if k not in ("t160", "accel160")},
            "band_reduction": 1.0 - after["band_rms_rad_s2"] / before["band_rms_rad_s2"],
-           "reduction_15hz": 1.0 - after["amplitude_15hz"] / before["amplitude_15hz"],
-           "png": None}
-    if path:
-        out["png"] = comparison_png(before, after, path, labels)
+           "reduction_15hz": 1.0 - after["amplitude_15hz"] / before["amplitude_15hz"]}
     return out
-
-
-# ------------------------------------------------------------------ plots
-def _mass_label(c):
-    s = f"{c['unbalance_g']:g} g"
-    if c.get("residual_g"):
-        s += f" (+{c['residual_g']:g} g residual)"
-    return s
-
-
-def _colours(n):
-    from matplotlib import colormaps
-
-    cmap = colormaps["viridis"]
-    return [cmap(0.9 * i / max(n - 1, 1)) for i in range(n)]
-
-
-def time_png(cases, path, title=""):
-    """Figure 3: steering-wheel rotational acceleration against time (one
-    panel per mass, the vehicle speed on the right axis)."""
-    from matplotlib.figure import Figure
-
-    from orchestrator.report.plots import save_figure
-
-    fig = Figure(figsize=(11, 1.9 * len(cases) + 1.0))
-    axes = fig.subplots(len(cases), 1, sharex=True, squeeze=False)[:, 0]
-    lim = max(float(np.max(np.abs(c["accel160"]))) for c in cases) or 1.0
-    for ax, c in zip(axes, cases):
-        ax.plot(c["t160"], c["accel160"], lw=0.5, color="tab:blue")
-        ax.set_ylim(-1.05 * lim, 1.05 * lim)
-        ax.set_ylabel("rad/s2", fontsize=8)
-        ax.grid(True, lw=0.3)
-        ax.text(0.01, 0.85, _mass_label(c), transform=ax.transAxes, fontsize=8)
-        ax2 = ax.twinx()
-        ax2.plot(c["t160"], c["speed160_kmh"], lw=0.8, color="tab:red")
-        ax2.set_ylabel("km/h", fontsize=8, color="tab:red")
-        ax2.tick_params(labelsize=7, colors="tab:red")
-        ax.tick_params(labelsize=7)
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"Steering-wheel rotational acceleration, run-up 40-140 km/h - {title}",
-                 fontsize=11, x=0.02, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
-    return save_figure(fig, path)
-
-
-def campbell_png(cases, path, title="", fmax=40.0):
-    """Figure 4: speed (vertical) against frequency (horizontal) contour of
-    the steering-wheel acceleration per mass, with the wheel order."""
-    from matplotlib.colors import LogNorm
-    from matplotlib.figure import Figure
-
-    from orchestrator.report.plots import save_figure
-
-    n = len(cases)
-    ncol = min(n, 3)
-    nrow = math.ceil(n / ncol)
-    fig = Figure(figsize=(4.6 * ncol, 4.2 * nrow + 0.6))
-    axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
-    for ax, c in zip(axes, cases):
-        sel = c["t160"] >= c.get("settle_s", 0.0)
-        f, sp, A = campbell(c["t160"][sel], c["accel160"][sel], c["speed160_kmh"][sel] / 3.6)
-        keep = f <= fmax
-        if A.size == 0:
-            continue
-        top = float(A[:, keep].max()) or 1.0
-        mesh = ax.pcolormesh(f[keep], sp, np.maximum(A[:, keep], top * 1e-3), shading="auto",
-                             cmap="jet", norm=LogNorm(vmin=top * 1e-3, vmax=top))
-        v = np.linspace(sp.min(), sp.max(), 50)
-        fo = wheel_order_hz(v / 3.6, c["r_roll_m"])
-        ax.plot(fo, v, "w--", lw=1.2, label="wheel order")
-        ax.plot(2 * fo, v, "w:", lw=0.8, label="2nd order")
-        if c.get("peak_speed_kmh"):
-            ax.plot([c["peak_frequency_hz"]], [c["peak_speed_kmh"]], "w+", ms=12, mew=2)
-        ax.set_xlim(0, fmax)
-        ax.set_ylim(sp.min(), sp.max())
-        ax.set_xlabel("frequency [Hz]")
-        ax.set_ylabel("vehicle speed [km/h]")
-        ax.set_title(_mass_label(c), fontsize=9)
-        ax.legend(fontsize=7, loc="lower right")
-        fig.colorbar(mesh, ax=ax, label="amplitude [rad/s2]")
-    for ax in axes[n:]:
-        ax.set_visible(False)
-    fig.suptitle(f"Contour of the steering-wheel rotational acceleration (2 s Hann segments) "
-                 f"- {title}", fontsize=11, x=0.02, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
-    return save_figure(fig, path)
-
-
-def tracking_png(cases, path, title=""):
-    """Figure 5: wheel-order amplitude against speed, one curve per mass."""
-    from matplotlib.figure import Figure
-
-    from orchestrator.report.plots import save_figure
-
-    fig = Figure(figsize=(9, 5.5))
-    ax = fig.add_subplot(1, 1, 1)
-    for c, col in zip(cases, _colours(len(cases))):
-        trk = c["tracking"]
-        ax.plot(trk["speeds_kmh"], trk["amplitude"], color=col, lw=1.4, label=_mass_label(c))
-        if c.get("peak_speed_kmh"):
-            ax.plot([c["peak_speed_kmh"]], [c["peak_amplitude"]], "o", color=col, ms=5)
-    ax.axvspan(100, 120, color="tab:orange", alpha=0.12, label="paper: peak 100-120 km/h")
-    ax.set_xlabel("vehicle speed [km/h]")
-    ax.set_ylabel("wheel-order amplitude of the steering-wheel\nrotational acceleration "
-                  "[rad/s2]")
-    sec = ax.secondary_xaxis("top", functions=(
-        lambda v: wheel_order_hz(np.asarray(v) / 3.6, cases[0]["r_roll_m"]),
-        lambda f: np.asarray(f) * 2 * math.pi * cases[0]["r_roll_m"] * 3.6))
-    sec.set_xlabel("wheel-order frequency [Hz]", fontsize=8)
-    ax.grid(True, lw=0.3)
-    ax.legend(fontsize=8, frameon=False)
-    soft = cases[0].get("softening")
-    sub = f", softening {soft:g}/mm" if soft else ", linear model"
-    ax.set_title(f"First-order tracking, effect of the unbalance mass{sub} - {title}",
-                 fontsize=10, loc="left")
-    fig.tight_layout()
-    return save_figure(fig, path)
-
-
-def spectrum_png(cases, path, title="", fmax=40.0):
-    """Whole-run amplitude spectra (8192-point FFT at 160 Hz) per mass."""
-    from matplotlib.figure import Figure
-
-    from orchestrator.report.plots import save_figure
-
-    fig = Figure(figsize=(10, 5))
-    ax = fig.add_subplot(1, 1, 1)
-    for c, col in zip(cases, _colours(len(cases))):
-        sel = c["t160"] >= c.get("settle_s", 0.0)
-        f, A = spectrum(c["accel160"][sel], window="boxcar")
-        k = (f > 0) & (f <= fmax)
-        ax.semilogy(f[k], np.maximum(A[k], 1e-12), color=col, lw=0.8, label=_mass_label(c))
-    ax.axvspan(*BAND_HZ, color="tab:orange", alpha=0.15, label="13-18 Hz band")
-    ax.set_xlabel(f"frequency [Hz] (8192-point FFT at 160 Hz, resolution "
-                  f"{FS_OUT / NFFT:.4f} Hz)")
-    ax.set_ylabel("amplitude [rad/s2]")
-    ax.grid(True, which="both", lw=0.3)
-    ax.legend(fontsize=8, frameon=False)
-    ax.set_title(f"Spectrum of the steering-wheel rotational acceleration over the run-up "
-                 f"(uniform window) - "
-                 f"{title}", fontsize=10, loc="left")
-    fig.tight_layout()
-    return save_figure(fig, path)
-
-
-def comparison_png(before, after, path, labels=("before", "after"), fmax=40.0):
-    """Figure 10: spectra of the 120 km/h ISO D case before and after."""
-    from matplotlib.figure import Figure
-
-    from orchestrator.report.plots import save_figure
-
-    fig = Figure(figsize=(10, 5))
-    ax = fig.add_subplot(1, 1, 1)
-    for case, lab, col in ((before, labels[0], "tab:red"), (after, labels[1], "tab:blue")):
-        f, A = case["f_hz"], case["amplitude"]
-        k = (f > 0) & (f <= fmax)
-        ax.plot(f[k], A[k], color=col, lw=0.8,
-                label=f"{lab}: 13-18 Hz RMS {case['band_rms_rad_s2']:.4g} rad/s2")
-    ax.axvspan(*BAND_HZ, color="tab:orange", alpha=0.15)
-    red = 1.0 - after["band_rms_rad_s2"] / before["band_rms_rad_s2"]
-    ax.set_xlabel(f"frequency [Hz] (resolution {before['resolution_hz']:.4f} Hz)")
-    ax.set_ylabel("amplitude [rad/s2]")
-    ax.grid(True, lw=0.3)
-    ax.legend(fontsize=8, frameon=False)
-    ax.set_title(f"Steering-wheel rotational acceleration, {before['speed_kmh']:g} km/h, "
-                 f"ISO {before['road_class']} road: band level {100 * red:+.1f} % "
-                 "reduction", fontsize=10, loc="left")
-    fig.tight_layout()
-    return save_figure(fig, path)

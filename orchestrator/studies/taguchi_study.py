@@ -110,36 +110,12 @@ when the in-phase/out-of-phase frequency separation of the symmetric pair
 becomes small; that separation is reported too.  ``mode_split`` of the
 study is True when the optimum's pair splits and the initial design's does
 not.
-
-Measured (shipped vehicle with the retuned steering -- wheel 0.05 kg m^2,
-torsion bar 100 N m/rad, c-factor 55 mm/rev, rack damping 9000 N s/m --
-``shimmy taguchi``, 77 s on 2 cores)
------------------------------------------------------------------------
-* Transfer vs time domain, runs 1, 14, 27: monolithic 10 s / transfer
-  1.015-1.017 (spread 1.002, Spearman 1).  Before the steering retune, all
-  27 runs co-simulated 10 s: ratio 1.058 +- 0.011, Spearman 0.994, and the
-  ``--response cosim`` study gave the same optimum and significant factors.
-  Unbalance line alone (flat road): transfer = monolithic to 4e-5.  The
-  51.2 s confirmation record (run-up study's 160 Hz resampling) reads 0.94
-  of the predicted band RMS for the initial design (83.7 / 88.8 rad/s^2).
-* ANOVA: D, F, H pooled (6 error dof); significant A B C E G I J K L M
-  (B G-bush lateral 37 %, G top-mount radial 18 %, M top-mount x 17 %).
-  Optimum A1 B1 C1 D1 E1 F1 G3 H1 I1 J1 K3 L3 M3; predicted -36.26 +- 0.24
-  dB, gain 2.64 dB; verified with the transfer response 3.50 dB (88.8 ->
-  59.3 rad/s^2, -33 %).
-* Confirmation (51.2 s co-simulation): 15 Hz -40.8 %, 13-18 Hz band -35.4 %.
-* Mode split: no.  The shipped pair is nearly degenerate (22.28 / 22.32
-  Hz, 0.17 %) and already localizes (0.89) under the 1 % asymmetry; the
-  optimum separates it (20.61 / 20.72 Hz, 0.56 %) and localizes less
-  (0.52): this model reduces shimmy by detuning and stronger left/right
-  coupling, not by the split the paper reports.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-import os
 import time
 
 import numpy as np
@@ -149,7 +125,7 @@ from orchestrator.shimmy.signals import ACCEL, BAND_HZ, DEFAULT_STEP
 
 __all__ = ["Factor", "FACTORS", "FACTOR_LETTERS", "apply_levels", "check_design",
            "spectral_response", "cosim_response", "taguchi_run", "run_study", "confirm_task",
-           "mode_split", "compare_modes", "confirmation", "agreement", "effects_png",
+           "mode_split", "compare_modes", "confirmation", "agreement",
            "TaguchiStudyError", "DEFAULT_CASE", "spearman"]
 
 #: The paper's numerical case.
@@ -769,60 +745,3 @@ def run_study(vehicle=None, response="transfer", scheduler="serial", progress=Fa
     report["_spectra"] = None if conf is None else conf["spectra"]
     report["_vehicles"] = {"initial": v_init, "optimum": v_opt}
     return report
-
-
-# -------------------------------------------------------------------- plots
-def effects_png(report, path):
-    """Main-effects plot: mean S/N per level of every factor (significant
-    factors highlighted) and, if present, the confirmation spectra."""
-    from matplotlib.figure import Figure
-
-    from orchestrator.report.plots import save_figure
-
-    spectra = report.get("_spectra")
-    fig = Figure(figsize=(13, 7.5 if spectra is not None else 4.5))
-    if spectra is not None:
-        gs = fig.add_gridspec(2, 1, height_ratios=[1.1, 1])
-        ax = fig.add_subplot(gs[0])
-        ax2 = fig.add_subplot(gs[1])
-    else:
-        ax = fig.add_subplot(1, 1, 1)
-        ax2 = None
-    m = report["mean_sn_db"]
-    sig = set(report["significant"])
-    for i, f in enumerate(report["factors"]):
-        y = report["level_means"][f["letter"]]
-        x = 4 * i + np.arange(1, 4)
-        col = "tab:red" if f["letter"] in sig else "tab:blue"
-        ax.plot(x, y, "o-", color=col, lw=1.5 if f["letter"] in sig else 1.0)
-        best = report["optimum"][f["letter"]]["level"]
-        ax.plot(x[best - 1], y[best - 1], "s", mfc="none", mec="k", ms=9)
-    ax.axhline(m, color="0.5", lw=0.8, ls="--")
-    ax.set_xticks([4 * i + 2 for i in range(len(report["factors"]))])
-    ax.set_xticklabels([f"{f['letter']}\n" + f["name"].replace("_", "\n", 1)
-                        for f in report["factors"]], fontsize=7)
-    ax.set_ylabel("mean S/N [dB] (levels 1, 2, 3)")
-    ax.grid(True, alpha=0.3)
-    ax.set_title(f"Taguchi L27 main effects (smaller-the-better); red: significant "
-                 f"(F >= 4) {', '.join(report['significant']) or 'none'}; squares: optimum; "
-                 f"predicted gain {report['predicted_gain_db']:.2f} dB", fontsize=9,
-                 loc="left")
-    if ax2 is not None:
-        for key, col, lab in (("before", "0.3", "initial design"),
-                              ("after", "tab:red", "optimum")):
-            fk, A = np.asarray(spectra[key]["f_hz"]), np.asarray(spectra[key]["amplitude"])
-            k = (fk > 1) & (fk <= 40)
-            ax2.semilogy(fk[k], A[k], color=col, lw=0.8, label=lab)
-        ax2.axvspan(*BAND_HZ, color="tab:orange", alpha=0.15)
-        ax2.axvline(15.0, color="k", lw=0.6, ls=":")
-        ax2.set_xlabel("frequency [Hz]")
-        ax2.set_ylabel("steering-wheel acc. amplitude [rad/s2]", fontsize=8)
-        ax2.grid(True, which="both", alpha=0.3)
-        ax2.legend(fontsize=8)
-        conf = report["confirmation"]
-        ax2.set_title(f"Confirmation, {report['case']['speed_kmh']:g} km/h ISO "
-                      f"{report['case']['road_class']}: 15 Hz "
-                      f"{-100 * conf['reduction_15hz']:+.1f} %, 13-18 Hz band "
-                      f"{-100 * conf['reduction_band']:+.1f} %", fontsize=9, loc="left")
-    fig.tight_layout()
-    return save_figure(fig, os.fspath(path))
