@@ -124,17 +124,19 @@ def _vec(x):
 # --------------------------------------------------------------------- K&C
 def kc_section(vehicle, png_dir, quick=False):
     from fmus.suspension import spmd
+    from orchestrator.report.spmd import write_plots
 
     s = QUICK if quick else FULL
     res = spmd.spmd_analysis(vehicle, n_increments=s["spmd_increments"])
-    pngs = spmd.write_plots(res, png_dir)
+    pngs = write_plots(res, png_dir)
     return Section("K&C (SPMD rig)", kc_blocks(res, pngs))
 
 
 def kc_blocks(result, pngs=(), fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
     """Tables (rows at fractions of each case's amplitude, both sides;
     as ``shimmy spmd``) and the per-case PNGs."""
-    from fmus.suspension.spmd import _COLUMNS, _rate_key, _side_load
+    from fmus.suspension.spmd import side_load as _side_load
+    from orchestrator.report.spmd import COLUMNS, rate_key as _rate_key
 
     blocks = [Paragraph(
         f"Quasi-static K&C on the SPMD rig model (body fixed, rack locked), "
@@ -152,8 +154,7 @@ def kc_blocks(result, pngs=(), fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
                     "compliance_steer_deg_per_kN": "compliance steer [deg/kN]",
                     "compliance_steer_deg_per_100Nm": "compliance steer [deg/100 N m]"}[rk]
         cols = [("load", f"{e['input']} [{e['unit']}]", ".1f")] + \
-               [(k, f"{h} [{u}]", re.search(r"\.\d+f", f).group()) for k, h, u, f in
-                _COLUMNS] + \
+               [(k, f"{h} [{u}]", f".{d}f") for k, h, u, d in COLUMNS] + \
                [(rk, rate_hdr, ".3f")]
         load = np.asarray(e["load"])
         rows = []
