@@ -1,7 +1,9 @@
 """``shimmy``: the command line of shimmy-cosim.
 
-Subcommands live in ``orchestrator/commands/<name>.py``; each module exposes
-``register(subparsers)`` (see :mod:`orchestrator.commands`).  User errors
+Subcommands live in ``orchestrator/commands/<name>.py``, listed in
+:data:`COMMANDS`; each module exposes ``register(subparsers)`` and a tuple
+``ERRORS`` of its own user-error types (see :mod:`orchestrator.commands`).
+The ``--help`` description names every registered command.  User errors
 (invalid vehicle data, a model that cannot be built, a bad option value)
 print one line on stderr and exit with status 2, never a traceback.
 """
@@ -11,12 +13,13 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import textwrap
 
 from fmus.suspension.multibody import MultibodyError
 from fmus.suspension.vehicle import VehicleError
 from orchestrator.commands import CliError
 
-__all__ = ["COMMANDS", "build_parser", "main"]
+__all__ = ["COMMANDS", "build_parser", "description", "main"]
 
 #: Command modules under ``orchestrator.commands``, in --help order.
 COMMANDS = ("run", "vehicle", "modes", "spmd", "calibrate", "build_fmus", "export_ssp",
@@ -26,38 +29,37 @@ COMMANDS = ("run", "vehicle", "modes", "spmd", "calibrate", "build_fmus", "expor
 USER_ERRORS = (VehicleError, MultibodyError, CliError)
 
 PROG = "shimmy"
-DESCRIPTION = """\
+SUMMARY = """\
 FMI co-simulation kit for steering shimmy: a 48-coordinate linear
-elasto-kinematic McPherson front suspension (K&C, modes, state space).
-Every command takes --vehicle FILE.toml (default: the shipped data set)."""
+elasto-kinematic McPherson front suspension (K&C, modes, Eq. 13 state
+space) with tire, road and steering FMUs co-simulated by an FMI 2.0 master,
+and the analyses, studies and report built on them."""
 EPILOG = """\
 examples:
+  shimmy run                            co-simulation at 120 km/h, ISO D road, 40 g unbalance
   shimmy modes                          modal table of the shipped vehicle, PNGs in out/modes
   shimmy modes --json                   the same as JSON
   shimmy vehicle dump my_car.toml       start your own data set from the default
   shimmy vehicle check my_car.toml      validate it
   shimmy modes --vehicle my_car.toml --condition rolling
+  shimmy report --quick                 every analysis in one HTML file, out/report
 
 Run `shimmy COMMAND --help` for the options of a command."""
 
 
-def _load_commands():
-    """Imported command modules; a module not written yet is skipped."""
-    modules = []
-    for name in COMMANDS:
-        full = f"{__package__ or 'orchestrator'}.commands.{name}"
-        try:
-            modules.append(importlib.import_module(full))
-        except ModuleNotFoundError as exc:
-            if exc.name != full:  # a missing dependency inside it is a real error
-                raise
-    return modules
+def description(commands: list[str]) -> str:
+    """The ``--help`` description: :data:`SUMMARY` and the registered
+    ``commands`` (their one-line help follows under "commands")."""
+    listed = textwrap.fill("Commands: " + ", ".join(commands) + ".", 72)
+    return (f"{SUMMARY}\n\n{listed}\n"
+            "Every command takes --vehicle FILE.toml (default: the shipped data set).")
 
 
-def build_parser():
-    """The argument parser and the user-error exception types."""
+def build_parser() -> tuple[argparse.ArgumentParser, tuple[type[BaseException], ...]]:
+    """The argument parser with every command registered, and the exception
+    types reported as one-line user errors."""
     parser = argparse.ArgumentParser(
-        prog=PROG, description=DESCRIPTION, epilog=EPILOG,
+        prog=PROG, epilog=EPILOG,
         formatter_class=lambda prog: argparse.RawDescriptionHelpFormatter(
             prog, max_help_position=30))
     try:
@@ -68,13 +70,15 @@ def build_parser():
     parser.add_argument("--version", action="version", version=f"%(prog)s {ver}")
     sub = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
     errors = list(USER_ERRORS)
-    for mod in _load_commands():
+    for name in COMMANDS:
+        mod = importlib.import_module(f"orchestrator.commands.{name}")
         mod.register(sub)
-        errors += list(getattr(mod, "ERRORS", ()))
+        errors += list(mod.ERRORS)
+    parser.description = description(list(sub.choices))
     return parser, tuple(errors)
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``shimmy`` console script; returns the exit status."""
     parser, errors = build_parser()
     args = parser.parse_args(argv)  # bad options: argparse prints usage, exits 2
@@ -102,7 +106,7 @@ def main(argv=None):
     return 0 if status is None else int(status)
 
 
-def _one_line(exc):
+def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 

@@ -55,13 +55,21 @@ def test_every_command_takes_vehicle():
 
 
 def test_command_modules_exist():
-    """Every module listed in cli.COMMANDS is written (the CLI skips missing
-    ones while they are being written)."""
+    """Every module listed in cli.COMMANDS exists (build_parser imports them
+    all, so a missing one is an error, not a silently absent command)."""
     import importlib.util
 
     missing = [c for c in cli.COMMANDS
                if importlib.util.find_spec(f"orchestrator.commands.{c}") is None]
-    assert not missing, f"command modules not written yet: {missing}"
+    assert not missing, f"command modules missing: {missing}"
+
+
+def test_help_description_names_every_command():
+    parser, _ = cli.build_parser()
+    text = " ".join(parser.description.split())
+    for name in cli.COMMANDS:
+        # argparse names: the module build_fmus registers `build-fmus`
+        assert name.replace("_", "-") in text, name
 
 
 def test_modes_json(tmp_path):

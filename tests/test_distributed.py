@@ -1,4 +1,4 @@
-"""orchestrator.cosim.distributed.run_tasks on REAL dask workers (issue 3, section 4):
+"""orchestrator.cosim.distributed.run_tasks on REAL dask workers:
 a 2-worker LocalCluster of processes gives the same results as the serial
 loop (a numeric function and a real eigenanalysis), a task that kills its
 own worker is retried and nothing is lost, a task that always raises is

@@ -1,4 +1,4 @@
-"""``shimmy report`` and the HTML helper (issue 3, section 5): one
+"""``shimmy report`` and the HTML helper: one
 self-contained HTML file (PNGs as data URIs, inline CSS, nothing external)
 with every section; a section that cannot run becomes a "not available"
 note; exit 1 only when a required section failed."""

@@ -1,4 +1,4 @@
-"""Taguchi L27 shimmy study (issue 3, section 3): factors, response,
+"""Taguchi L27 shimmy study: factors, response,
 transfer vs time-domain agreement, CLI, reproducibility, mode split."""
 
 import json

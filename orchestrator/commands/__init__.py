@@ -1,7 +1,8 @@
 """Subcommands of the ``shimmy`` command line.
 
 Each module ``orchestrator/commands/<name>.py`` listed in
-:data:`orchestrator.cli.COMMANDS` exposes ``register(subparsers)``: it adds
+:data:`orchestrator.cli.COMMANDS` (only ``orchestrator.cli`` and the
+commands themselves import this package) exposes ``register(subparsers)``: it adds
 its parser with ``subparsers.add_parser(name, ...)`` and sets
 ``func=<callable(args) -> int | None>`` with ``set_defaults``.
 
@@ -12,9 +13,9 @@ Conventions shared by every command (helpers below):
   :func:`print_json`).
 - User errors raise :class:`CliError`, ``VehicleError`` or ``MultibodyError``
   with a one-line message naming the file, key, value and allowed range;
-  ``shimmy`` prints it on stderr and exits with status 2.  A module may add
-  its own exception types to the ones handled that way by exporting a tuple
-  ``ERRORS``.
+  ``shimmy`` prints it on stderr and exits with status 2.  Every module
+  exports a tuple ``ERRORS`` of its own exception types handled that way
+  (``()`` if none).
 """
 
 from __future__ import annotations

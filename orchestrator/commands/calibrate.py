@@ -16,6 +16,9 @@ from orchestrator.commands import (
     print_json,
 )
 
+#: Exception types of this command reported as user errors (none of its own).
+ERRORS = ()
+
 
 def register(subparsers):
     p = subparsers.add_parser(

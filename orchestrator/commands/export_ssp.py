@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-from pathlib import Path
 
 from orchestrator.commands import (
     CliError,

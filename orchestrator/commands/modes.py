@@ -12,12 +12,13 @@ from orchestrator.commands import (
     nonnegative_int,
     print_json,
 )
+from orchestrator.analysis.modes import compute
 
 CONDITIONS = ("standing", "rolling")
 DEFAULT_OUT = os.path.join("out", "modes")
 
-
-from orchestrator.analysis.modes import compute
+#: Exception types of this command reported as user errors (none of its own).
+ERRORS = ()
 
 
 def register(subparsers):

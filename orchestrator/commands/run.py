@@ -4,7 +4,6 @@ system) and summarize the steering-wheel vibration."""
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 

@@ -6,6 +6,9 @@ import os
 
 from orchestrator.commands import CliError, add_json_option, add_vehicle_option, print_json
 
+#: Exception types of this command reported as user errors (none of its own).
+ERRORS = ()
+
 
 def register(subparsers):
     p = subparsers.add_parser(

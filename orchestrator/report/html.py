@@ -1,4 +1,4 @@
-"""Self-contained HTML reports (issue 3, section 5).
+"""Self-contained HTML reports.
 
 One file that a chassis engineer can mail to a colleague: inline CSS, every
 PNG embedded as a ``data:image/png;base64`` URI, no script, no external
