@@ -18,6 +18,63 @@ TORQUE = "steering.steering_torque"
 DEFAULT_STEP = 1e-3
 
 
+def welch_psd(x, fs: float, nperseg: int, noverlap: int | None = None):
+    """One-sided Welch power spectral density, numpy only.
+
+    The same estimate as ``scipy.signal.welch(x, fs, window="hann",
+    nperseg, noverlap, detrend="constant", scaling="density")`` (tested
+    against it) without importing ``scipy.signal``, whose import costs
+    seconds on a cold start of the command line.  Segments of ``nperseg``
+    samples start every ``nperseg - noverlap`` samples (no padding), each
+    has its mean removed and is weighted by the periodic Hann window
+    ``w_n = 0.5 - 0.5 cos(2 pi n / nperseg)``::
+
+        P(f_k) = c_k mean_s |sum_n w_n x_s,n e^(-2 pi i k n / nperseg)|^2 / (fs sum_n w_n^2)
+
+    with ``c_k = 2`` except at 0 Hz and (``nperseg`` even) the Nyquist
+    frequency, where ``c_k = 1``.
+
+    Parameters
+    ----------
+    x : array_like
+        Signal, uniformly sampled.
+    fs : float
+        Sampling frequency [Hz].
+    nperseg : int
+        Segment length [samples], ``2 <= nperseg <= len(x)``.
+    noverlap : int, optional
+        Overlap [samples] (default ``nperseg // 2``).
+
+    Returns
+    -------
+    f : ndarray
+        Frequencies [Hz], ``k fs / nperseg``.
+    P : ndarray
+        PSD [unit^2/Hz].
+    """
+    import numpy as np
+
+    x = np.asarray(x, dtype=float)
+    nperseg = int(nperseg)
+    noverlap = nperseg // 2 if noverlap is None else int(noverlap)
+    if not 2 <= nperseg <= x.size or not 0 <= noverlap < nperseg:
+        raise ValueError(f"welch_psd: nperseg = {nperseg}, noverlap = {noverlap} for "
+                         f"{x.size} samples: allowed 2 <= nperseg <= samples, "
+                         "0 <= noverlap < nperseg")
+    step = nperseg - noverlap
+    starts = np.arange(0, x.size - nperseg + 1, step)
+    seg = x[starts[:, None] + np.arange(nperseg)[None, :]]
+    seg = seg - seg.mean(axis=1, keepdims=True)
+    w = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(nperseg) / nperseg)
+    spec = np.fft.rfft(seg * w, axis=1)
+    P = np.mean(spec.real ** 2 + spec.imag ** 2, axis=0) / (fs * np.sum(w * w))
+    if nperseg % 2:
+        P[1:] *= 2.0
+    else:
+        P[1:-1] *= 2.0
+    return np.fft.rfftfreq(nperseg, 1.0 / fs), P
+
+
 def band_metrics(t, accel, torque=None, band=BAND_HZ):
     """Steering-wheel vibration metrics.
 
@@ -29,7 +86,6 @@ def band_metrics(t, accel, torque=None, band=BAND_HZ):
     above 1 Hz.  The torque RMS is over the whole record, mean included.
     """
     import numpy as np
-    from scipy.signal import welch
 
     out = {"band_hz": list(band), "accel_band_rms_rad_s2": None, "dominant_frequency_hz": None,
            "accel_rms_rad_s2": None, "steering_torque_rms_Nm": None, "psd": None}
@@ -39,8 +95,7 @@ def band_metrics(t, accel, torque=None, band=BAND_HZ):
         return out
     dt = float(t[1] - t[0])
     nper = int(min(len(accel), round(2.0 / dt)))
-    f, P = welch(accel, fs=1.0 / dt, window="hann", nperseg=nper, noverlap=nper // 2,
-                 detrend="constant", scaling="density")
+    f, P = welch_psd(accel, 1.0 / dt, nper, nper // 2)
     df = f[1] - f[0]
     m = (f >= band[0]) & (f <= band[1])
     out["accel_band_rms_rad_s2"] = float(np.sqrt(np.sum(P[m]) * df))
