@@ -78,7 +78,7 @@ class _Context:
         from fmus.suspension.statespace import state_space_matrices
 
         self.sus = build_suspension(vehicle, "rolling")
-        self.asm = self.sus.model.assemble()
+        self.asm = self.sus.assemble()
         self.Dm = partition(self.asm.Phi_q)[0]
         self.k = self.Dm.shape[1]
         self.ss = state_space_matrices(self.sus, self.asm)

@@ -155,8 +155,7 @@ def _rack_force_rows(sus):
     from fmus.suspension.modal import partition
     from fmus.suspension.statespace import _input_map, state_space_matrices
 
-    mdl = sus.model
-    asm = mdl.assemble()
+    asm = sus.assemble()
     ss = state_space_matrices(sus, asm)
     Dm = partition(asm.Phi_q)[0]
     n, k = Dm.shape
