@@ -35,6 +35,16 @@ standing, a vertical dead load ``tire.wheel_load_N`` at each contact patch
 otherwise) and linearizes there with the full tangent
 ``K_t = K_elements + sum_k lambda_k Phi_k,qq`` (+ the dead loads' lever
 arms), see :meth:`fmus.suspension.multibody.Model.assemble`.
+
+Strut top mount (``build_suspension(..., strut_mount=...)``): ``point``
+(default) is a :class:`~fmus.suspension.multibody.Bushing` on the knuckle's
+material point at the mount, which the strut's telescoping carries out of
+the mount along the strut axis (the zero axial rate lets it go, but the
+radial rates then act at the wrong height of a tilted strut); ``rod`` is a
+:class:`~fmus.suspension.multibody.StrutMount`, the strut rod clamped in the
+mount and sliding along the knuckle's own strut axis.  Both give the same
+linear model at the design position; they differ where the strut has
+telescoped (K&C travel, the equilibrium).
 """
 
 from __future__ import annotations
@@ -46,15 +56,17 @@ import numpy as np
 
 from .multibody import (AxialSpring, Body, Bushing, ContactSpring, Fixed,
                         Model, MultibodyError, PointLoad, Spherical,
-                        Translational, Universal)
+                        StrutMount, Translational, Universal)
 from .vehicle import VehicleError, default_vehicle, get
 
-__all__ = ["SIDES", "CONDITIONS", "LINEARIZATIONS", "Suspension", "build_suspension",
+__all__ = ["SIDES", "CONDITIONS", "LINEARIZATIONS", "STRUT_MOUNTS", "Suspension",
+           "build_suspension",
            "mirror", "design_residual"]
 
 SIDES = ("left", "right")
 CONDITIONS = ("standing", "rolling", "spmd")
 LINEARIZATIONS = ("design", "equilibrium")
+STRUT_MOUNTS = ("point", "rod")
 _COORDS = ("x", "y", "z", "rx", "ry", "rz")
 _SIGN = {"left": 1.0, "right": -1.0}
 _KNUCKLE_PARTS = ("spindle", "upright", "strut", "wheel", "tire")
@@ -116,6 +128,8 @@ class Suspension:
         Body indices.
     linearization : str
         ``design`` or ``equilibrium`` (module docstring).
+    strut_mount : str
+        ``point`` or ``rod`` (module docstring).
     operating_point : Configuration
         Where the linear model is taken: ``model.ref`` (design) or the
         static equilibrium.
@@ -123,9 +137,10 @@ class Suspension:
         The solved equilibrium (``linearization="equilibrium"`` only).
     """
 
-    def __init__(self, vehicle, condition, linearization="design"):
+    def __init__(self, vehicle, condition, linearization="design", strut_mount="point"):
         self.vehicle, self.condition = vehicle, condition
         self.linearization = linearization
+        self.strut_mount = strut_mount
         self.model = Model()
         self.sides = {}
         self._build()
@@ -224,9 +239,11 @@ class Suspension:
                                  mk("subframe", P["lower_arm_rear_bush"]),
                                  mk(la, P["lower_arm_rear_bush"]), np.eye(3)))
             strut = P["strut_top_mount"] - P["strut_lower_mount"]
-            mdl.add_element(bush(f"top_mount_{side}", "top_mount",
-                                 mk(None, P["strut_top_mount"]), mk(kn, P["strut_top_mount"]),
-                                 _frame(strut, np.array([0.0, 1.0, 0.0]))))
+            top = bush(f"top_mount_{side}", "top_mount", mk(None, P["strut_top_mount"]),
+                       mk(kn, P["strut_top_mount"]), _frame(strut, np.array([0.0, 1.0, 0.0])))
+            if self.strut_mount == "rod":
+                top = StrutMount(top.name, top.mi, top.mj, top.K, top.C, top.frame, strut)
+            mdl.add_element(top)
             mdl.add_element(AxialSpring(f"strut_spring_{side}", mk(None, P["strut_top_mount"]),
                                         mk(kn, P["strut_lower_mount"]),
                                         v["spring"]["rate_N_per_m"],
@@ -306,7 +323,7 @@ class Suspension:
 
 
 def build_suspension(vehicle=None, condition="standing",
-                     linearization="design") -> Suspension:
+                     linearization="design", strut_mount="point") -> Suspension:
     """Build the McPherson model from a vehicle data set.
 
     Parameters
@@ -318,6 +335,9 @@ def build_suspension(vehicle=None, condition="standing",
     linearization : {"design", "equilibrium"}
         Linear model at the design position (default) or at the solved
         static equilibrium with the full tangent (module docstring).
+    strut_mount : {"point", "rod"}
+        Top mount on a material point of the knuckle (default) or on the
+        strut rod sliding along the knuckle's strut axis (module docstring).
 
     Raises
     ------
@@ -330,9 +350,11 @@ def build_suspension(vehicle=None, condition="standing",
     if linearization not in LINEARIZATIONS:
         raise VehicleError(f"linearization {linearization!r}: allowed "
                            f"{', '.join(LINEARIZATIONS)}")
+    if strut_mount not in STRUT_MOUNTS:
+        raise VehicleError(f"strut_mount {strut_mount!r}: allowed {', '.join(STRUT_MOUNTS)}")
     vehicle = default_vehicle() if vehicle is None else vehicle
     try:
-        sus = Suspension(vehicle, condition, linearization)
+        sus = Suspension(vehicle, condition, linearization, strut_mount)
         # Rolling, nothing but the steering column holds the rack: the
         # steer mechanism is the one zero-stiffness mode allowed.
         sus.model.check_topology(mechanisms=1 if condition == "rolling" else 0)

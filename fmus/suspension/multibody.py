@@ -40,7 +40,7 @@ from scipy.spatial.transform import Rotation
 __all__ = [
     "MultibodyError", "skew", "Body", "Marker", "Configuration", "Model",
     "Spherical", "Universal", "Revolute", "Cylindrical", "Translational",
-    "PointOnLine", "Fixed", "Bushing", "AxialSpring", "ContactSpring",
+    "PointOnLine", "Fixed", "Bushing", "StrutMount", "AxialSpring", "ContactSpring",
     "PointLoad", "Assembly", "Equilibrium",
 ]
 
@@ -473,7 +473,16 @@ class Bushing(_Element):
         ref = model.ref
         self.Fi = ref.R[self.mi.body].T @ self.frame if self.mi.body is not None else self.frame
         self.Fj = ref.R[self.mj.body].T @ self.frame if self.mj.body is not None else self.frame
-        self.d0 = self.frame.T @ (ref.point(self.mj) - ref.point(self.mi))
+        self.d0 = self.frame.T @ (self._point_j(ref) - ref.point(self.mi))
+
+    def _point_j(self, cfg):
+        """Where the bushing acts on body j [m]: the marker here, the
+        rod's clamp point in :class:`StrutMount`."""
+        return cfg.point(self.mj)
+
+    def _jacobian_j(self, model, cfg):
+        """(3, n): increments -> displacement of :meth:`_point_j`."""
+        return model.marker_jacobian(cfg, self.mj)
 
     def _frames(self, cfg):
         Ei = cfg.R[self.mi.body] @ self.Fi if self.mi.body is not None else self.Fi
@@ -484,19 +493,19 @@ class Bushing(_Element):
         """Linear map G (6, n) from increments to the frame deflection,
         evaluated at ``cfg`` with small relative rotation."""
         Ei, _ = self._frames(cfg)
-        Bi, Bj = model.marker_jacobian(cfg, self.mi), model.marker_jacobian(cfg, self.mj)
+        Bi, Bj = model.marker_jacobian(cfg, self.mi), self._jacobian_j(model, cfg)
         G = np.zeros((6, model.n))
         G[:3] = Ei.T @ (Bj - Bi)
         if self.mi.body is not None:
             # The frame turns with body i: d(E_i^T d) = E_i^T skew(d) dpi_i.
             c = 6 * self.mi.body + 3
-            G[:3, c:c + 3] += Ei.T @ skew(cfg.point(self.mj) - cfg.point(self.mi))
+            G[:3, c:c + 3] += Ei.T @ skew(self._point_j(cfg) - cfg.point(self.mi))
         G[3:] = Ei.T @ (model.rotation_rows(self.mj.body) - model.rotation_rows(self.mi.body))
         return G
 
     def deflection(self, cfg):
         Ei, Ej = self._frames(cfg)
-        d = cfg.point(self.mj) - cfg.point(self.mi)
+        d = self._point_j(cfg) - cfg.point(self.mi)
         return np.concatenate([Ei.T @ d - self.d0, _rotvec(Ei.T @ Ej)])
 
     def stiffness_damping(self, model, cfg):
@@ -507,8 +516,8 @@ class Bushing(_Element):
         """Exact generalized force (n,) at ``cfg`` (finite rotations)."""
         Ei, Ej = self._frames(cfg)
         e = self.deflection(cfg)
-        d = cfg.point(self.mj) - cfg.point(self.mi)
-        Bi, Bj = model.marker_jacobian(cfg, self.mi), model.marker_jacobian(cfg, self.mj)
+        d = self._point_j(cfg) - cfg.point(self.mi)
+        Bi, Bj = model.marker_jacobian(cfg, self.mi), self._jacobian_j(model, cfg)
         Gam = np.zeros((6, model.n))
         Gam[:3] = Ei.T @ (Bj - Bi)
         if self.mi.body is not None:
@@ -548,6 +557,98 @@ class Bushing(_Element):
     def element_force(self, model, cfg):
         """Force on body j in the bushing frame [N, N m] (linearized)."""
         return -self.K @ self.deflection(cfg)
+
+
+class StrutMount(Bushing):
+    """Strut top mount with the strut rod clamped in it: a bushing between
+    the mount (marker ``mi``, normally on ground) and a rod that slides
+    along body j's own strut axis.
+
+    The rod is rigid and held axially at the mount (the coil spring and the
+    damper, separate elements, carry the axial load), so the bushing's
+    inner sleeve sits where body j's strut axis (through marker ``mj``,
+    direction ``axis`` fixed on body j) crosses the mount's radial plane,
+    the plane through ``p_i`` normal to the bushing's third axis ``E_3``::
+
+        c = p_j + s a,   s = E_3 . (p_i - p_j) / (E_3 . a)
+
+    and the deflection is :class:`Bushing`'s with ``c`` for ``p_j``: radial
+    ``E^T (c - p_i)`` (its axial entry is zero by construction) and the
+    rotation ``rotvec(E_i^T E_j)``, the rod turning with body j (it slides
+    in the strut tube without spinning in it).  Differentiating ``c`` with
+    ``dp = B q`` and ``da = dpi_j x a``::
+
+        dc = (I - P) dp_j + P dp_i + s (I - P) da - a w^T dE_3 / (E_3 . a),
+        P = a E_3^T / (E_3 . a),   w = c - p_i,
+
+    exact to first order at every pose, so :meth:`force`
+    is the exact gradient of the energy ``1/2 e^T K e``.  At the design
+    position (``c = p_j``, ``a = E_3``) ``dc`` differs from ``dp_j`` only
+    along ``E_3``, where the rate is zero: Eq. 4's stiffness is that of a
+    :class:`Bushing` on a material point of body j.  A material point
+    leaves the mount by the strut's telescoping; the clamp point does not.
+
+    Parameters
+    ----------
+    name, mi, mj, stiffness, damping, frame
+        As for :class:`Bushing`; the axial (third) translational row and
+        column of ``stiffness`` and ``damping`` must be zero.
+    axis : array_like, shape (3,)
+        Strut axis of body j in global axes at the reference configuration
+        [-] (normalized; not perpendicular to ``E_3``).
+    """
+
+    kind = "strut_mount"
+
+    def __init__(self, name, mi, mj, stiffness, damping=None, frame=None, axis=None):
+        super().__init__(name, mi, mj, stiffness, damping, frame)
+        if mj.body is None:
+            raise MultibodyError(f"element {name!r}: the strut (marker j) must be on a body")
+        self.axis = _unit(self.frame[:, 2] if axis is None else axis, name)
+        for what, M in (("stiffness", self.K), ("damping", self.C)):
+            if np.any(M[2] != 0.0):
+                raise MultibodyError(
+                    f"element {name!r}: the axial {what} of a strut mount must be 0 "
+                    "(the rod is held axially; the strut spring and damper carry that load)")
+        if abs(self.axis @ self.frame[:, 2]) < 0.1:
+            raise MultibodyError(f"element {name!r}: the strut axis must not lie in the "
+                                 "mount's radial plane (more than 84 deg from its axis)")
+
+    def finalize(self, model):
+        self.a_local = model.ref.R[self.mj.body].T @ self.axis
+        self.n_local = (model.ref.R[self.mi.body].T @ self.frame[:, 2]
+                        if self.mi.body is not None else self.frame[:, 2])
+        super().finalize(model)
+
+    def _geometry(self, cfg):
+        a = cfg.R[self.mj.body] @ self.a_local
+        e3 = cfg.vector(self.mi.body, self.n_local)
+        pi, pj = cfg.point(self.mi), cfg.point(self.mj)
+        s = e3 @ (pi - pj) / (e3 @ a)
+        return a, e3, pi, pj, s
+
+    def _point_j(self, cfg):
+        a, _, _, pj, s = self._geometry(cfg)
+        return pj + s * a
+
+    def _jacobian_j(self, model, cfg):
+        a, e3, pi, pj, s = self._geometry(cfg)
+        c = pj + s * a
+        w = c - pi  # in the radial plane: e3 . w = 0
+        obl = np.outer(a, e3) / (e3 @ a)
+        Bj = model.marker_jacobian(cfg, self.mj)
+        J = (np.eye(3) - obl) @ Bj + obl @ model.marker_jacobian(cfg, self.mi)
+        # da = dpi_j x a = -skew(a) dpi_j; d(e3) likewise on body i.
+        J += s * (np.eye(3) - obl) @ (-skew(a)) @ model.rotation_rows(self.mj.body)
+        if self.mi.body is not None:
+            J += (-np.outer(a, w) / (e3 @ a)) @ (-skew(e3)) @ model.rotation_rows(self.mi.body)
+        return J
+
+    def slide(self, cfg):
+        """Telescoping of the strut at ``cfg``: the rod's clamp point
+        relative to marker ``mj`` along the strut axis [m] (positive
+        towards the axis direction)."""
+        return float(self._geometry(cfg)[4])
 
 
 class AxialSpring(_Element):

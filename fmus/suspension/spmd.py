@@ -507,7 +507,7 @@ LOAD_CASES = {
 TRAVEL_CASES = ("parallel_travel", "opposite_travel")
 
 
-def spmd_model(vehicle=None, tire_support=False) -> Suspension:
+def spmd_model(vehicle=None, tire_support=False, strut_mount="point") -> Suspension:
     """The ``spmd`` suspension model, optionally with the wheels held
     vertically by the tire's vertical stiffness.
 
@@ -520,12 +520,14 @@ def spmd_model(vehicle=None, tire_support=False) -> Suspension:
         stiffness_N_per_m``, no preload) at each contact patch, as for the
         force load cases, where a pad holds the wheel up against the
         spring while the force is applied.
+    strut_mount : {"point", "rod"}
+        Strut top mount model (:func:`fmus.suspension.mcpherson.build_suspension`).
 
     Returns
     -------
     Suspension
     """
-    sus = build_suspension(vehicle, "spmd")
+    sus = build_suspension(vehicle, "spmd", strut_mount=strut_mount)
     if tire_support:
         kz = sus.vehicle["tire"]["vertical_stiffness_N_per_m"]
         for side in SIDES:
@@ -715,7 +717,8 @@ def _solve_case(sus, case, amplitude, n, method, wrench, lam0):
 
 
 def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=2000.0,
-                  mz=100.0, cases=tuple(LOAD_CASES), method="incremental"):
+                  mz=100.0, cases=tuple(LOAD_CASES), method="incremental",
+                  strut_mount="point"):
     """Run the SPMD load cases and return their curves (JSON-able).
 
     Each case sweeps its input from ``-amplitude`` to ``+amplitude`` as two
@@ -738,6 +741,9 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
     cases : sequence of str
         Subset of :data:`LOAD_CASES`.
     method : {"incremental", "exact"}
+    strut_mount : {"point", "rod"}
+        Strut top mount on a material point of the knuckle (default) or on
+        the strut rod (:func:`fmus.suspension.mcpherson.build_suspension`).
 
     Returns
     -------
@@ -761,7 +767,7 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
     for name, val in (("travel", travel), ("fx", fx), ("fy", fy), ("mz", mz)):
         if not (np.isfinite(val) and val > 0):
             raise SpmdError(f"{name} = {val!r}: must be a finite number > 0")
-    free = spmd_model(vehicle)
+    free = spmd_model(vehicle, strut_mount=strut_mount)
     rigs = {False: (free, *design_pad_wrench(free))}
     out = {"method": method, "increments": int(n_increments),
            "vehicle": free.vehicle.get("vehicle", {}).get("name", ""),
@@ -774,7 +780,7 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
         if not travel_case and True not in rigs:
             # The force cases need the wheel held up: same vehicle, plus
             # the tire's vertical spring (its design wrench is the same).
-            supported = spmd_model(free.vehicle, tire_support=True)
+            supported = spmd_model(free.vehicle, tire_support=True, strut_mount=strut_mount)
             rigs[True] = (supported, *design_pad_wrench(supported))
         sus, wrench, lam0 = rigs[not travel_case]
         if travel_case:
