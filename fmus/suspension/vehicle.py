@@ -15,12 +15,14 @@ import copy
 import json
 import math
 import os
+import re
 import tempfile
 from dataclasses import dataclass
 from importlib import resources
 
 __all__ = ["VehicleError", "SCHEMA", "load_vehicle", "default_vehicle",
-           "default_vehicle_path", "dump_vehicle", "get", "set_value"]
+           "default_vehicle_path", "dump_vehicle", "get", "set_value", "flatten",
+           "split_component", "parameter_name"]
 
 DEFAULT_FILE = "default_vehicle.toml"
 #: The default data set as the FMU build ships it (fmus/framework/build.py).
@@ -194,15 +196,33 @@ def set_value(data, key, value):
     return data
 
 
-def _flatten(d, prefix=""):
+def flatten(d: dict, prefix: str = "") -> dict:
+    """Nested tables -> ``{dotted key: value}`` (the data set's key
+    convention: ``section.subsection.name``)."""
     out = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
         if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
+            out.update(flatten(v, key + "."))
         else:
             out[key] = v
     return out
+
+
+_COMPONENT = re.compile(r"^(?P<key>.+)\[(?P<i>[123])\]$")
+
+
+def split_component(name: str) -> tuple[str, int | None]:
+    """An FMU parameter name -> (data-set key, 0-based vector index or
+    None): the convention ``key[1..3]`` names one component of a 3-vector
+    value (``bushings.lower_arm_rear.translational_N_per_m[2]``)."""
+    m = _COMPONENT.match(name)
+    return (m["key"], int(m["i"]) - 1) if m else (name, None)
+
+
+def parameter_name(key: str, index: int | None = None) -> str:
+    """The inverse of :func:`split_component`: ``key`` or ``key[index + 1]``."""
+    return key if index is None else f"{key}[{index + 1}]"
 
 
 def _range(fld):
@@ -237,7 +257,7 @@ def _check_value(where, fld, v):
 
 def validate(data, where="vehicle data"):
     """Check keys, types and ranges; raise :class:`VehicleError`."""
-    flat = _flatten(data)
+    flat = flatten(data)
     for k in flat:
         if k not in SCHEMA:
             raise VehicleError(f"{where}: unknown key {k!r}")

@@ -17,11 +17,10 @@ inside every FMU that declares vehicle data.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterable, Mapping
 
 from ..framework.variables import Var
-from .vehicle import SCHEMA, default_vehicle, get
+from .vehicle import SCHEMA, default_vehicle, get, parameter_name, split_component
 
 __all__ = ["FMI_UNIT", "DEFAULT_VEHICLE", "vehicle_vars", "VehicleVarError"]
 
@@ -33,9 +32,6 @@ FMI_UNIT = {"m": "m", "kg": "kg", "kg m^2": "kg.m2", "N/m": "N/m", "N m/rad": "N
 #: The shipped data set, read once at import: an importer may delete the
 #: folder it extracted the FMU to while the module stays cached.
 DEFAULT_VEHICLE = default_vehicle()
-
-_COMPONENT = re.compile(r"^(?P<key>.+)\[(?P<i>[123])\]$")
-
 
 class VehicleVarError(ValueError):
     """A name is not a numeric key (or vector component) of the data set."""
@@ -74,18 +70,18 @@ def vehicle_vars(names: Iterable[str],
     descriptions = descriptions or {}
     out = []
     for name in names:
-        m = _COMPONENT.match(name)
-        key = m["key"] if m else name
+        key, idx = split_component(name)
         f = SCHEMA.get(key)
-        if f is None or f.kind == "str" or (m is not None and f.kind != "vec3"):
+        if f is None or f.kind == "str" or (idx is not None and f.kind != "vec3"):
             raise VehicleVarError(f"{name!r} is not a numeric key of the vehicle data set")
         common = dict(causality="parameter", unit=FMI_UNIT[f.unit], min=f.lo, max=f.hi,
                       exclusive_min=f.positive)
         value = get(DEFAULT_VEHICLE, key)
-        if m:
-            items = [(name, float(value[int(m["i"]) - 1]), _schema_description(key))]
+        if idx is not None:
+            items = [(name, float(value[idx]), _schema_description(key))]
         elif f.kind == "vec3":
-            items = [(f"{key}[{i + 1}]", float(x), f"{_schema_description(key)}, component {i + 1}")
+            items = [(parameter_name(key, i), float(x),
+                      f"{_schema_description(key)}, component {i + 1}")
                      for i, x in enumerate(value)]
         else:
             items = [(key, float(value), _schema_description(key))]

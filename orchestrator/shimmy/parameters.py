@@ -8,14 +8,9 @@ bindings.
 
 from __future__ import annotations
 
-import re
-
-from fmus.suspension.vehicle import SCHEMA, get
+from fmus.suspension.vehicle import SCHEMA, get, split_component
 
 __all__ = ["vehicle_parameters", "component_parameters"]
-
-_INDEX = re.compile(r"^(?P<key>.+)\[(?P<i>[123])\]$")
-
 
 def vehicle_parameters(vehicle, variables):
     """Values for every parameter in ``variables`` (``Var`` objects or
@@ -25,8 +20,7 @@ def vehicle_parameters(vehicle, variables):
         name = getattr(v, "name", v)
         if getattr(v, "causality", "parameter") != "parameter":
             continue
-        m = _INDEX.match(name)
-        key, idx = (m["key"], int(m["i"]) - 1) if m else (name, None)
+        key, idx = split_component(name)
         if key not in SCHEMA or SCHEMA[key].kind == "str":
             continue
         value = get(vehicle, key)
