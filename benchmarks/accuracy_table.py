@@ -41,7 +41,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from orchestrator.analysis import monolithic  # noqa: E402
-from orchestrator.cosim.master import ALGORITHMS, EXTRAPOLATIONS, Master, atomic_write_text  # noqa: E402
+from orchestrator.cosim.files import atomic_write_text  # noqa: E402
+from orchestrator.cosim.master import ALGORITHMS, EXTRAPOLATIONS, Master  # noqa: E402
 from orchestrator.cosim.system import Experiment  # noqa: E402
 from orchestrator.shimmy.system import case_parameters, shimmy_system  # noqa: E402
 

@@ -35,12 +35,12 @@ import platform
 import pstats
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from fmus.framework.files import atomic_write_text
 from fmus.suspension.mcpherson import build_suspension
 from fmus.suspension.modal import modal_analysis
 from fmus.suspension.multibody import PointLoad
@@ -94,16 +94,7 @@ def median_ms(fn, repeat):
 
 
 def write_json_atomic(path: Path, data):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=2)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
 
 def profile_modes(top=20):

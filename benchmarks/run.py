@@ -102,7 +102,8 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 from orchestrator.cosim.fmu_cache import ensure_fmus  # noqa: E402
-from orchestrator.cosim.master import Master, atomic_write_text  # noqa: E402
+from orchestrator.cosim.files import atomic_write_text  # noqa: E402
+from orchestrator.cosim.master import Master  # noqa: E402
 from orchestrator.cosim.system import Experiment  # noqa: E402
 from orchestrator.shimmy.system import case_parameters, shimmy_system  # noqa: E402
 

@@ -34,7 +34,6 @@ import dataclasses
 import hashlib
 import importlib
 import json
-import os
 import shutil
 import sys
 import tempfile
@@ -45,6 +44,7 @@ from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
+from .files import atomic_write
 from .variables import ANNOTATION_TOOL, UNITS
 
 __all__ = ["FmuSpec", "SPECS", "build_fmu", "build_all", "BuildError", "model_description_xml",
@@ -421,11 +421,12 @@ def _content_guid(entries: dict, md_without_guid: bytes, options: dict, exclude=
 
 
 def _write_zip(path: Path, entries: dict):
-    tmp = path.with_suffix(".tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-        for name, data in entries.items():
-            zout.writestr(name, data)
-    os.replace(tmp, path)
+    def write(tmp):
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+            for name, data in entries.items():
+                zout.writestr(name, data)
+
+    atomic_write(path, write, ".fmu")
 
 
 _BUILD_OPTIONS = dict(needsExecutionTool="false", canGetAndSetFMUstate="true",
@@ -536,9 +537,7 @@ def build_fmu(model: str, out_dir, native_loader=True, start_values=None) -> Pat
             entries.update(loader.compile(guid))
         _write_zip(raw, entries)
         final = out_dir / f"{model}.fmu"
-        tmp = out_dir / f".{model}.fmu.tmp"
-        shutil.copyfile(raw, tmp)
-        os.replace(tmp, final)
+        atomic_write(final, lambda tmp: shutil.copyfile(raw, tmp), ".fmu")
     return final
 
 

@@ -16,9 +16,10 @@ import json
 import math
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from importlib import resources
+
+from ..framework.files import atomic_write_text
 
 __all__ = ["VehicleError", "SCHEMA", "load_vehicle", "default_vehicle",
            "default_vehicle_path", "dump_vehicle", "get", "set_value", "flatten",
@@ -350,21 +351,6 @@ def to_toml(data, header=""):
                                      f"source: {fld.source}" if fld.source else "") if x)
         lines.append(f"{name} = {_fmt(get(data, key))}" + (f"  # {note}" if note else ""))
     return "\n".join(lines) + "\n"
-
-
-def atomic_write_text(path, text):
-    """Write a text file atomically (temporary file + rename)."""
-    path = os.fspath(path)
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def dump_vehicle(path, data=None):
