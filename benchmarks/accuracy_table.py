@@ -1,5 +1,4 @@
-"""Accuracy of the co-simulation master against the monolithic reference
-(issue 6, sections 2 and 3).
+"""Accuracy of the co-simulation master against the monolithic reference.
 
 Not a test (it takes several minutes): run it as
 ``python benchmarks/accuracy_table.py``.  For the shipped system at constant

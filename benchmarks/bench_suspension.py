@@ -1,4 +1,4 @@
-"""Speed benchmark of the suspension model (issue 2, section 9).
+"""Speed benchmark of the suspension model.
 
 Not a test: run it as ``python benchmarks/bench_suspension.py``.  Each case
 is timed as the median wall time of repeated runs (after one warm-up run);

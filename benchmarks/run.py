@@ -641,7 +641,7 @@ def main(argv=None):
     for k, v in results.items():
         if "error" in v:
             print(f"{k}: FAILED ({v['error']})")
-    data = {"benchmark": "shimmy-cosim suite (issue 4)", "quick": q,
+    data = {"benchmark": "shimmy-cosim suite", "quick": q,
             "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "machine": _machine(),
             "table": rows, "cases": results, "case_wall_s": timings}
     atomic_write_text(args.output, json.dumps(data, indent=2, default=float) + "\n")

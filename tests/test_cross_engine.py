@@ -1,4 +1,4 @@
-"""Cross-engine check (issue 6, section 7): libcosim, an independent C++
+"""Cross-engine check: libcosim, an independent C++
 engine, runs the exported .ssp unchanged, and its steering torque equals the
 orchestrator's ``--algorithm jacobi --extrapolation none`` run of the same
 SSP at the same step (libcosim's fixed-step algorithm is that Jacobi scheme).

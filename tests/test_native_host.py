@@ -1,4 +1,4 @@
-"""Issue 5, 7(b): our FMUs load and run in a host process with no Python
+"""Our FMUs load and run in a host process with no Python
 inside, from a clean environment (no LD_PRELOAD, PYTHONHOME, PYTHONPATH).
 
 A small C host (tests/c_host/host.c, compiled here with the system compiler)

@@ -1,4 +1,4 @@
-"""Stability map (issue 6, section 5): eigenvalues of the assembled linear
+"""Stability map: eigenvalues of the assembled linear
 system against speed, labelled and tracked modes, the low-speed shimmy
 flag, and the ``shimmy stability`` command."""
 

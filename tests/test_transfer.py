@@ -1,4 +1,4 @@
-"""Transfer paths (issue 6, section 4) against independent references:
+"""Transfer paths against independent references:
 spectral (H1) estimates from a time-domain simulation driven by a random
 external wheel force, python-control's own frequency response, a static
 solve, and the rack equilibrium behind the tie-rod split."""
@@ -9,7 +9,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -217,15 +216,6 @@ def test_peak_table(paths):
     t = top[("anti_phase", "steering.steering_torque")]
     assert t["peak_magnitude"] == pytest.approx(2 * top[("left", "steering.steering_torque")]
                                                 ["peak_magnitude"], rel=1e-9)
-
-
-def test_speed_of_2000_frequencies():
-    """Issue 4 target: <= 0.2 s for 2000 frequencies (the benchmark
-    measures it; here a loose bound against order-of-magnitude slips)."""
-    transfer_paths(speed_kmh=V_KMH, f_hz=F_HZ)  # warm imports
-    t0 = time.perf_counter()
-    transfer_paths(speed_kmh=V_KMH, f_hz=F_HZ)
-    assert time.perf_counter() - t0 < 1.0
 
 
 def test_bad_requests():

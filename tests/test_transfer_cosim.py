@@ -1,7 +1,7 @@
 """Transfer path wheel Fx -> steering torque: the python-control FRF of the
 linear model against an H1 estimate from a co-simulation through the FMUs,
 excited by the Excitation FMU's broadband multisine on the tires' Fx_ext
-(issue 6: within 1 dB and 10 deg over 5-40 Hz where coherence > 0.95)."""
+(within 1 dB and 10 deg over 5-40 Hz where coherence > 0.95)."""
 
 import numpy as np
 import pytest

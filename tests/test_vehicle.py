@@ -1,5 +1,5 @@
 """Vehicle data set: loading, round trip, mirroring and every bad-data error
-of issue 2 section 3 (each names the key or body and the allowed range)."""
+(each names the key or body and the allowed range)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Stability map: eigenvalues of the assembled linear shimmy system against
-speed (issue 6, section 5).
+speed.
 
 At each speed the system is :func:`orchestrator.analysis.monolithic.linear_system`
 (rolling suspension + two linearized tires + steering column, hands-off by

@@ -1,5 +1,5 @@
 """Transfer paths from a wheel longitudinal force to the steering torque
-(issue 6, section 4), with python-control.
+with python-control.
 
 The assembled LTI system is :func:`orchestrator.analysis.monolithic.linear_system`
 at one speed (python-control ``interconnect`` of the rolling suspension,
