@@ -112,6 +112,43 @@ the result keeps the rows recorded so far, ``complete`` is False and
 ``failure`` names the component, the time, the FMI function, the status and
 the FMU's last log messages (captured through fmpy's logger callbacks).
 
+Divergence
+----------
+An unstable coupling (too large a step for the scheme) makes the coupled
+signals grow geometrically long before a value overflows.  Every output the
+master reads (all of ``G``, not only the recorded ones) is watched; the
+run stops as incomplete with a :class:`~orchestrator.cosim.result.
+Divergence` when
+
+* an output's magnitude exceeds its bound: ``bounds`` given by the caller
+  (``instance.variable`` -> largest physically possible magnitude, e.g. far
+  beyond a travel or several orders above the static loads), else the
+  larger magnitude of the output's declared ``min``/``max``; or
+* the running maximum ``M_k`` of ``|y|`` over windows of
+  ``DIVERGENCE_WINDOW`` steps grows by more than ``DIVERGENCE_GROWTH`` in
+  each of ``DIVERGENCE_STREAK`` consecutive windows, ``M_k > G M_{k-1}``,
+  after the first ``DIVERGENCE_TRANSIENT`` windows (the start transient,
+  where signals rise from their start values).  With the defaults a trip
+  needs an amplification above ``4^(1/5) = 1.32`` per step sustained over
+  20 steps (a growth by 256); a stable run's running maximum grows by such
+  factors only right after it leaves zero (a response from rest rising
+  like ``t^p`` grows by ``((k+1)/k)^p`` in window ``k``: four windows in a
+  row above 4 need ``p > 4.8``).  The factor is a step-count criterion on
+  purpose: a coupling instability amplifies per step, whatever the step.
+  A slow (physical) instability is caught by the bounds only.
+
+The check costs two numpy calls per step and one comparison per window.
+``divergence=False`` turns it off.
+
+Interrupts
+----------
+During :meth:`Master.run` SIGINT and SIGTERM (main thread only) only set a
+flag, so no FMU (a pythonfmu FMU runs Python in this interpreter) sees a
+``KeyboardInterrupt``; the loop stops before the next step, every FMU is
+terminated and freed, and the result is incomplete with an
+:class:`~orchestrator.cosim.result.Interruption` ("interrupted at t = ...
+s").  The previous handlers are restored when ``run`` returns.
+
 Performance
 -----------
 Value references are resolved once; inputs and outputs live in preallocated
@@ -133,8 +170,11 @@ from __future__ import annotations
 import ctypes
 import math
 import os
+import shutil
+import signal
 import sys
 import tempfile
+import threading
 import time as _time
 from collections import deque
 
@@ -153,10 +193,17 @@ from orchestrator.cosim.plan import (  # noqa: F401 - re-exported for callers
     gauss_seidel_order,
     held_input_points,
 )
-from orchestrator.cosim.result import Failure, Result, write_csv  # noqa: F401 - re-exported
+from orchestrator.cosim.result import (  # noqa: F401 - re-exported
+    Divergence,
+    Failure,
+    Interruption,
+    Result,
+    write_csv,
+)
 from orchestrator.cosim.system import System
 
-__all__ = ["Master", "MasterError", "Result", "Failure", "simulate", "ALGORITHMS",
+__all__ = ["Master", "MasterError", "Result", "Failure", "Divergence", "Interruption",
+           "simulate", "ALGORITHMS",
            "EXTRAPOLATIONS", "DEFAULT_ALGORITHM", "DEFAULT_EXTRAPOLATION",
            "held_input_points", "DEFAULT_EVALUATION_POINT", "write_csv",
            "atomic_write_text", "gauss_seidel_order"]
@@ -183,6 +230,26 @@ DEFAULT_EXTRAPOLATION = "quadratic"
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _HIST = 3  # samples kept per output (quadratic extrapolation needs 3)
+
+#: Growth criterion of the divergence check (module docstring, "Divergence"):
+#: window [steps], growth factor per window, consecutive windows, windows of
+#: the start transient that are not judged.
+DIVERGENCE_WINDOW = 5
+DIVERGENCE_GROWTH = 4.0
+DIVERGENCE_STREAK = 4
+DIVERGENCE_TRANSIENT = 4
+
+
+class _Diverged(Exception):
+    def __init__(self, t, variable, value):
+        super().__init__(variable)
+        self.t, self.variable, self.value = t, variable, value
+
+
+class _Interrupted(Exception):
+    def __init__(self, t, signum):
+        super().__init__(signum)
+        self.t, self.signum = t, signum
 
 
 class _Fail(Exception):
@@ -430,6 +497,13 @@ class Master:
         after its FMU got the inputs of the recording time (see "Recording
         and failures"); False: as read after ``doStep`` (libcosim's
         observer values).
+    bounds : dict, optional
+        ``instance.variable`` -> largest magnitude the output can reach in
+        a sound run [its unit]; beyond it the run stops as diverged (others:
+        the output's declared ``min``/``max``, else unbounded; see
+        "Divergence").
+    divergence : bool, optional
+        True (default): watch the outputs for divergence.
     """
     def __init__(self, system: System, step: float | None = None,
                  start_time: float | None = None, stop_time: float | None = None,
@@ -437,7 +511,8 @@ class Master:
                  evaluation_point=None, outputs: list | None = None,
                  output_interval: float | None = None, unzip_dir: str | None = None,
                  order: list | None = None, input_derivatives: bool = True,
-                 consistent_outputs: bool = True):
+                 consistent_outputs: bool = True, bounds: dict | None = None,
+                 divergence: bool = True):
         self._closed = True  # nothing to close until the FMUs are extracted
         self.system = system
         mds, sources = _read_models(system)
@@ -454,15 +529,23 @@ class Master:
         self.columns, self.rec_cols = plan.columns, plan.rec_cols
         self.stride, self.output_interval = plan.stride, plan.output_interval
         self._own_dir = unzip_dir is None
+        self.units = []
         self._unzip_root = unzip_dir or tempfile.mkdtemp(prefix="shimmy-master-")
         self._closed = False
-        folders = self._extract(sources)
-        self.units = [_Unit(p, folders[sources[p.name]]) for p in plan.units]
-        self.by_name = {u.name: u for u in self.units}
-        self.order = [self.by_name[n] for n in plan.order]
-        self.refresh = [self.by_name[n] for n in plan.refresh]
-        self._allocate()
+        try:
+            folders = self._extract(sources)
+            self.units = [_Unit(p, folders[sources[p.name]]) for p in plan.units]
+            self.by_name = {u.name: u for u in self.units}
+            self.order = [self.by_name[n] for n in plan.order]
+            self.refresh = [self.by_name[n] for n in plan.refresh]
+            self._allocate()
+            self._watch_table(bounds or {}, divergence)
+        except BaseException:
+            # an unreadable archive, a bad bound, Ctrl-C: nothing to keep
+            self.close()
+            raise
         self._wall = 0.0
+        self._stop = [0]  # the signal number once SIGINT/SIGTERM arrived
 
     def _extract(self, sources):
         """Absolute FMU path -> folder: each file extracted once (instances
@@ -496,6 +579,55 @@ class Master:
         self.rec = np.zeros((n_rows, len(self.columns)))
         self.rows = 0
 
+    def _watch_table(self, bounds: dict, enabled: bool) -> None:
+        """Names and magnitude bounds of the columns of ``G`` and the
+        buffers of the divergence check (module docstring, "Divergence")."""
+        n = self.G.shape[1]
+        names = [""] * n
+        limit = np.full(n, np.inf)
+        for u in self.units:
+            for i, name in enumerate(u.out_names):
+                j = u.plan.col0 + i
+                names[j] = f"{u.name}.{name}"
+                v = u.md.variables[name]
+                declared = [abs(x) for x in (v.min, v.max) if x is not None]
+                if declared:
+                    limit[j] = max(declared)
+        unknown = sorted(set(bounds) - set(names))
+        if unknown:
+            raise MasterError(f"bounds for {', '.join(unknown)}: not an output of the "
+                              "system")
+        for name, b in bounds.items():
+            b = float(b)
+            if not b > 0:
+                raise MasterError(f"bound of {name} must be > 0, not {b!r}")
+            limit[names.index(name)] = b
+        self.watch = enabled
+        self.watch_names, self.watch_limit = names, limit
+        self.w_abs = np.zeros(n)       # |G[0]| of the step
+        self.w_max = np.zeros(n)       # max |y| in the current window
+        self.w_run = np.zeros(n)       # running max up to the previous window
+        self.w_streak = np.zeros(n, dtype=np.int64)
+        self.w_count = 0               # windows judged so far
+
+    def _judge(self, t: float) -> None:
+        """End of a window: raise :class:`_Diverged` if a bound is exceeded
+        or the running maximum grew too fast for too long."""
+        win, run = self.w_max, self.w_run
+        over = win > self.watch_limit
+        if over.any():
+            j = int(np.argmax(over))
+            raise _Diverged(t, self.watch_names[j], float(win[j]))
+        self.w_count += 1
+        if self.w_count > DIVERGENCE_TRANSIENT:
+            grew = win > DIVERGENCE_GROWTH * run
+            self.w_streak[:] = np.where(grew, self.w_streak + 1, 0)
+            tripped = self.w_streak >= DIVERGENCE_STREAK
+            if tripped.any():
+                j = int(np.argmax(np.where(tripped, win, -1.0)))
+                raise _Diverged(t, self.watch_names[j], float(win[j]))
+        np.maximum(run, win, out=run)
+        win[:] = 0.0
 
     # ------------------------------------------------------------ public
     @property
@@ -518,26 +650,33 @@ class Master:
 
     def run(self, progress: bool = False) -> Result:
         """Initialize and run to the stop time; returns a :class:`Result`
-        (``complete`` False with ``failure`` when an FMU failed)."""
+        (``complete`` False with ``failure`` when an FMU failed, the run
+        diverged or SIGINT/SIGTERM arrived)."""
         t_wall = _time.perf_counter()
         failure = None
         n_done = 0
+        previous = self._install_handlers()
         try:
             self._initialize()
             n_done = self._loop(progress)
         except _Fail as f:
-            log = list(f.unit.log) if f.unit is not None else []
-            msg = f.message or _pick_message(log)
-            if f.unit is not None and f.unit.n_in and f.function.startswith("fmi2SetReal"):
-                sent = f.unit.rf_u if f.function.endswith("(recording)") else f.unit.u
-                bad = [f"{name} = {x!r} from {src}.{var}" for name, x, (src, var)
-                       in zip(f.unit.in_names, sent.tolist(), f.unit.in_src)
-                       if not math.isfinite(x)]
-                if bad:
-                    msg += f" (non-finite coupling input {', '.join(bad[:3])})"
-            failure = Failure(f.unit.name if f.unit is not None else "?", f.t, f.function,
-                              f.status, msg, log)
+            failure = self._fmu_failure(f)
+            if self._stop[0]:
+                # the FMU failed because of the signal (e.g. an FMU that
+                # got it itself): report the interrupt, not its error
+                failure = Interruption("", f.t, f.function, "interrupted", "", [],
+                                       signal=self._stop[0])
+        except _Diverged as d:
+            other = "gauss-seidel" if self.algorithm == "jacobi" else "jacobi"
+            failure = Divergence("", d.t, "", "diverged", "", [], variable=d.variable,
+                                 value=d.value,
+                                 hint=f"try a smaller --step or --algorithm {other}")
+        except (_Interrupted, KeyboardInterrupt) as exc:
+            t = exc.t if isinstance(exc, _Interrupted) else self._now
+            sig = exc.signum if isinstance(exc, _Interrupted) else int(signal.SIGINT)
+            failure = Interruption("", t, "", "interrupted", "", [], signal=sig)
         finally:
+            self._restore_handlers(previous)
             self._wall = _time.perf_counter() - t_wall
             if progress:
                 sys.stderr.write("\n")
@@ -548,6 +687,46 @@ class Master:
         r = self.rows
         return Result(self.rec_t[:r].copy(), list(self.columns), self.rec[:r].copy(),
                       failure is None, failure, info)
+
+    @property
+    def _now(self) -> float:
+        """The last recorded time [s] (the start time before any record)."""
+        return float(self.rec_t[self.rows - 1]) if self.rows else self.t0
+
+    def _fmu_failure(self, f: _Fail) -> Failure:
+        log = list(f.unit.log) if f.unit is not None else []
+        msg = f.message or _pick_message(log)
+        if f.unit is not None and f.unit.n_in and f.function.startswith("fmi2SetReal"):
+            sent = f.unit.rf_u if f.function.endswith("(recording)") else f.unit.u
+            bad = [f"{name} = {x!r} from {src}.{var}" for name, x, (src, var)
+                   in zip(f.unit.in_names, sent.tolist(), f.unit.in_src)
+                   if not math.isfinite(x)]
+            if bad:
+                msg += f" (non-finite coupling input {', '.join(bad[:3])})"
+        return Failure(f.unit.name if f.unit is not None else "?", f.t, f.function,
+                       f.status, msg, log)
+
+    def _install_handlers(self) -> dict:
+        """SIGINT and SIGTERM set ``self._stop`` for the duration of
+        :meth:`run` (signal handlers exist only in the main thread);
+        returns the previous handlers."""
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+        stop = self._stop
+
+        def handler(signum, frame):  # noqa: ARG001 - signal handler signature
+            if not stop[0]:
+                stop[0] = signum
+
+        previous = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, handler)
+        return previous
+
+    @staticmethod
+    def _restore_handlers(previous: dict) -> None:
+        for sig, h in previous.items():
+            signal.signal(sig, h if h is not None else signal.SIG_DFL)
 
     def close(self) -> None:
         """Terminate and free every instance; remove the extracted FMUs."""
@@ -572,7 +751,6 @@ class Master:
             if _LOG_SINKS.get(u.name) is u.log:
                 del _LOG_SINKS[u.name]
         if self._own_dir:
-            import shutil
             shutil.rmtree(self._unzip_root, ignore_errors=True)
 
     # ----------------------------------------------------------- private
@@ -643,7 +821,9 @@ class Master:
     def _initialize(self):
         for u in self.units:
             self._instantiate(u)
+            self._check_stop(self.t0)
         for u in self.units:
+            self._check_stop(self.t0)
             f = u.fmu
             self._call(u, "fmi2SetupExperiment", f.setupExperiment, None, self.t0, self.t_end)
             self._call(u, "fmi2EnterInitializationMode", f.enterInitializationMode)
@@ -663,6 +843,10 @@ class Master:
                 if gs and u.dft:
                     self._get(u, self.t0)
         self._record(self.t0)
+
+    def _check_stop(self, t):
+        if self._stop[0]:
+            raise _Interrupted(t, self._stop[0])
 
     def _get(self, u, t):
         if u.n_out:
@@ -732,7 +916,7 @@ class Master:
         np.add(t0, t1, out=out)
         np.add(out, t2, out=out)
 
-    # One function on purpose (~80 lines): the step loop keeps its state in
+    # One function on purpose (~90 lines): the step loop keeps its state in
     # locals and calls nothing per FMU and step but the FMI functions and
     # the numpy kernels; a helper call per FMU and step would cost more than
     # a pythonfmu FMU's doStep of a small model.
@@ -748,11 +932,16 @@ class Master:
         bar = _Progress(N) if progress else None
         pstep = max(1, N // 200)
         from fmpy.fmi1 import FMICallException
+        stop = self._stop
+        watch, W = self.watch, DIVERGENCE_WINDOW
+        w_abs, w_max = self.w_abs, self.w_max
         n = 0
         u = None
         try:
             for n in range(N):
                 t = t0 + n * h
+                if stop[0]:
+                    raise _Interrupted(t, stop[0])
                 warm = n < _HIST or not static
                 if jacobi:
                     # every input from the last exchange, before any FMU steps
@@ -808,6 +997,11 @@ class Master:
                             raise _Fail(u, "fmi2GetReal", _STATUS[st], t + hj)
                 if (n + 1) % stride == 0:
                     self._record(t0 + (n + 1) * h)
+                if watch:
+                    np.abs(G0, out=w_abs)
+                    np.maximum(w_max, w_abs, out=w_max)
+                    if (n + 1) % W == 0:
+                        self._judge(t0 + (n + 1) * h)
                 if bar is not None and n % pstep == 0:
                     bar.update(n)
             n = N

@@ -12,6 +12,7 @@ round-trip exact); both files are written atomically (temporary file +
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,7 +20,7 @@ import numpy as np
 
 from orchestrator.cosim.files import atomic_write_text, jsonable
 
-__all__ = ["Failure", "Result", "write_csv"]
+__all__ = ["Failure", "Divergence", "Interruption", "Result", "write_csv"]
 
 
 @dataclass
@@ -43,6 +44,60 @@ class Failure:
     def as_dict(self) -> dict:
         return {"component": self.component, "time": self.time, "function": self.function,
                 "status": self.status, "message": self.message, "log": list(self.log)}
+
+
+@dataclass
+class Divergence(Failure):
+    """The run stopped because a watched output grew without bound (see
+    the master's "Divergence"): no FMU call failed.
+
+    Attributes
+    ----------
+    variable : str
+        ``instance.variable`` that tripped the check.
+    value : float
+        Its largest magnitude in the last window [unit of the variable].
+    hint : str
+        What to try instead (a smaller step, the other algorithm).
+    """
+
+    variable: str = ""
+    value: float = 0.0
+    hint: str = ""
+
+    def __str__(self):
+        text = (f"diverged at t = {self.time:.9g} s (variable {self.variable}, "
+                f"value {self.value:.6g})")
+        return f"{text}: {self.hint}" if self.hint else text
+
+    def as_dict(self) -> dict:
+        d = super().as_dict()
+        value = self.value if math.isfinite(self.value) else repr(self.value)
+        d.update({"kind": "diverged", "variable": self.variable, "value": value,
+                  "hint": self.hint})
+        return d
+
+
+@dataclass
+class Interruption(Failure):
+    """The run was stopped by a signal (SIGINT, SIGTERM) between two steps;
+    every FMU was terminated normally.
+
+    Attributes
+    ----------
+    signal : int
+        The signal number; a command line exits with ``128 + signal``.
+    """
+
+    signal: int = 2
+
+    def __str__(self):
+        return f"interrupted at t = {self.time:.9g} s"
+
+    def as_dict(self) -> dict:
+        d = super().as_dict()
+        d.update({"kind": "interrupted", "signal": self.signal})
+        return d
 
 
 @dataclass
@@ -89,19 +144,22 @@ class Result:
         return s
 
     def write(self, out_dir, extra: dict | None = None, csv_name: str = "results.csv",
-              summary_name: str = "summary.json") -> dict:
+              summary_name: str = "summary.json", final_dir=None) -> dict:
         """Write the CSV and ``summary.json`` into ``out_dir`` (atomically);
-        returns ``{"csv": path, "summary": path}``."""
+        returns ``{"csv": path, "summary": path}``.  ``final_dir``: the
+        folder the files will be published in (a
+        :class:`~orchestrator.cosim.resultset.ResultSet` writes into a
+        temporary folder): the paths named in the summary and returned are
+        there (default ``out_dir``)."""
         out_dir = Path(out_dir)
+        final = out_dir if final_dir is None else Path(final_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        csv_path = out_dir / csv_name
-        write_csv(csv_path, self.time, self.columns, self.data)
+        write_csv(out_dir / csv_name, self.time, self.columns, self.data)
         summ = self.summary(extra)
-        summ["csv"] = str(csv_path)
-        summ_path = out_dir / summary_name
-        atomic_write_text(summ_path, json.dumps(jsonable(summ), indent=2, allow_nan=False)
-                          + "\n")
-        return {"csv": str(csv_path), "summary": str(summ_path)}
+        summ["csv"] = str(final / csv_name)
+        atomic_write_text(out_dir / summary_name,
+                          json.dumps(jsonable(summ), indent=2, allow_nan=False) + "\n")
+        return {"csv": str(final / csv_name), "summary": str(final / summary_name)}
 
 
 def write_csv(path, t, columns: list, data):
