@@ -216,3 +216,16 @@ def test_keyboard_interrupt_without_handler_is_an_interruption(fmu_paths, monkey
     assert res.failure.time == pytest.approx(0.03)
     assert str(res.failure) == "interrupted at t = 0.03 s"
     np.testing.assert_array_equal(res.time, 0.0 + np.arange(31) * 1e-3)  # the integer grid
+
+
+def test_exit_status_of_a_result():
+    from orchestrator.cosim.result import Divergence, Failure, Result
+
+    def res(complete, failure):
+        return Result(np.zeros(1), [], np.zeros((1, 0)), complete, failure, {})
+    assert res(True, None).exit_status == 0
+    assert res(False, Failure("a", 0.0, "fmi2DoStep", "error", "")).exit_status == 1
+    assert res(False, Divergence("", 0.1, "", "diverged", "")).exit_status == 1
+    for sig, code in ((signal.SIGINT, 130), (signal.SIGTERM, 143)):
+        assert res(False, Interruption("", 0.1, "", "interrupted", "",
+                                       signal=int(sig))).exit_status == code

@@ -133,6 +133,16 @@ class Result:
         """``instance.variable`` -> recorded array."""
         return {c: self.data[:, j] for j, c in enumerate(self.columns)}
 
+    @property
+    def exit_status(self) -> int:
+        """The exit status of a command that ran it: 0 complete, ``128 +
+        signal`` when interrupted (130 SIGINT, 143 SIGTERM), else 1."""
+        if self.complete:
+            return 0
+        if isinstance(self.failure, Interruption):
+            return 128 + int(self.failure.signal)
+        return 1
+
     def summary(self, extra: dict | None = None) -> dict:
         s = dict(self.info)
         s.update({"complete": self.complete,
