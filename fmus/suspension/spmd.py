@@ -66,7 +66,7 @@ __all__ = [
     "SpmdError", "ConvergenceError", "LoadPath", "solve_incremental", "solve_exact",
     "design_pad_wrench", "case_loads", "spmd_model", "linear_wheel_rate", "LOAD_CASES",
     "spmd_analysis", "configuration_error", "side_load", "TRAVEL_CASES", "SIDES",
-    "zero_load_compliance",
+    "zero_load_compliance", "rig_start",
 ]
 
 
@@ -507,7 +507,8 @@ LOAD_CASES = {
 TRAVEL_CASES = ("parallel_travel", "opposite_travel")
 
 
-def spmd_model(vehicle=None, tire_support=False, strut_mount="point") -> Suspension:
+def spmd_model(vehicle=None, tire_support=False, strut_mount="point",
+               linearization="design") -> Suspension:
     """The ``spmd`` suspension model, optionally with the wheels held
     vertically by the tire's vertical stiffness.
 
@@ -517,22 +518,30 @@ def spmd_model(vehicle=None, tire_support=False, strut_mount="point") -> Suspens
         Validated data set (default: the shipped vehicle).
     tire_support : bool
         Add a vertical-only :class:`ContactSpring` (``tire.vertical_
-        stiffness_N_per_m``, no preload) at each contact patch, as for the
-        force load cases, where a pad holds the wheel up against the
-        spring while the force is applied.
+        stiffness_N_per_m``, unloaded at the rig's start) at each contact
+        patch, as for the force load cases, where a pad holds the wheel up
+        against the spring while the force is applied.
     strut_mount : {"point", "rod"}
         Strut top mount model (:func:`fmus.suspension.mcpherson.build_suspension`).
+    linearization : {"design", "equilibrium"}
+        Where the rig starts (:func:`rig_start`): the design position held
+        by the design pad wrench, or the static equilibrium under the
+        vertical wheel load ``tire.wheel_load_N`` on each pad.
 
     Returns
     -------
     Suspension
     """
-    sus = build_suspension(vehicle, "spmd", strut_mount=strut_mount)
+    sus = build_suspension(vehicle, "spmd", linearization, strut_mount)
     if tire_support:
         kz = sus.vehicle["tire"]["vertical_stiffness_N_per_m"]
         for side in SIDES:
-            sus.model.add_element(ContactSpring(f"tire_vertical_{side}",
-                                                sus.sides[side].contact_patch, (0.0, 0.0, kz)))
+            patch = sus.sides[side].contact_patch
+            # Unloaded at the start (the pads carry the wheel load), so the
+            # start stays an equilibrium with the same multipliers.
+            dz = sus.operating_point.point(patch)[2] - sus.model.ref.point(patch)[2]
+            sus.model.add_element(ContactSpring(f"tire_vertical_{side}", patch,
+                                                (0.0, 0.0, kz), preload=(0.0, 0.0, kz * dz)))
         # finalize() only rebinds joints and elements to the unchanged
         # reference pose, so calling it again is safe and binds the springs.
         sus.model.finalize()
@@ -582,6 +591,32 @@ def design_pad_wrench(sus):
     return w, x[:m]
 
 
+def rig_start(sus):
+    """Start state of the rig: pad wrench, multipliers and configuration.
+
+    ``linearization="design"`` (:attr:`Suspension.equilibrium` is None):
+    the design position held by :func:`design_pad_wrench` (a non-vertical
+    wrench).  ``"equilibrium"``: the static equilibrium solved by
+    :func:`build_suspension` under the vertical wheel load
+    ``tire.wheel_load_N`` on each pad, no moment.
+
+    Returns
+    -------
+    wrench : dict
+        side -> (force (3,) [N], moment (3,) [N m]) at the contact patch.
+    lam : ndarray (m,)
+        Multipliers at the start.
+    start : Configuration
+    """
+    if sus.equilibrium is None:
+        wrench, lam = design_pad_wrench(sus)
+        return wrench, lam, sus.model.ref
+    # static_loads() is one vertical pad load per side, in SIDES order.
+    wrench = {side: (np.array(ld.force, float), np.zeros(3))
+              for side, ld in zip(SIDES, sus.static_loads())}
+    return wrench, sus.equilibrium.lam, sus.equilibrium.cfg
+
+
 def case_loads(sus, case, amplitude, wrench):
     """Dead loads of a load case as a function of the load factor.
 
@@ -594,13 +629,14 @@ def case_loads(sus, case, amplitude, wrench):
         The case's input at ``alpha = 1`` [N or N m]; for opposite travel
         the left pad's force (the right one gets minus it).
     wrench : dict
-        Design pad wrench, :func:`design_pad_wrench`.
+        Pad wrench at the rig's start, :func:`rig_start` (the design pad
+        wrench, or the vertical wheel load at the equilibrium).
 
     Returns
     -------
     callable
         ``loads(alpha)`` -> list of :class:`PointLoad` at the contact
-        patches: design wrench plus ``alpha * amplitude`` of the input.
+        patches: start wrench plus ``alpha * amplitude`` of the input.
     """
     def at(alpha):
         out = []
@@ -629,27 +665,30 @@ def side_load(case, side, value):
 
 
 def linear_wheel_rate(sus, case="parallel_travel"):
-    """Wheel rate of the linear model (Eq. 4 at the design pose) [N/m]:
-    pad force over wheel-centre vertical travel, left side."""
-    model = sus.model
+    """Wheel rate of the linear model at the operating point (Eq. 4 at the
+    design pose, the full tangent at the equilibrium,
+    :meth:`Suspension.assemble`) [N/m]: pad force over wheel-centre
+    vertical travel, left side."""
+    model, cfg = sus.model, sus.operating_point
     f = np.zeros(model.n)
     for side in SIDES:
-        B = model.marker_jacobian(model.ref, sus.sides[side].contact_patch)
+        B = model.marker_jacobian(cfg, sus.sides[side].contact_patch)
         f += B[2] * side_load(case, side, 1.0)
-    dq, _ = model.solve_static(f)
-    dz = (model.marker_jacobian(model.ref, sus.sides["left"].wheel_centre) @ dq)[2]
+    dq, _ = model.solve_static(f, cfg, sus.assemble())
+    dz = (model.marker_jacobian(cfg, sus.sides["left"].wheel_centre) @ dq)[2]
     if dz <= 0:
         raise SpmdError(f"{case}: the linear model does not move the wheel up under an "
                         "upward pad force")
     return 1.0 / dz
 
 
-def zero_load_compliance(sus, case, wrench, lam0, eps=1e-7):
+def zero_load_compliance(sus, case, wrench, lam0, eps=1e-7, start=None):
     """Exact tangent of a force case at zero load increment: toe and camber
     per unit input, left side [rad/N or rad/(N m)].
 
-    Solves the linear problem of the rig at the design state (pad wrench
-    ``wrench`` and multipliers ``lam0`` of :func:`design_pad_wrench`) with
+    Solves the linear problem of the rig at its start ``start`` (default
+    the design state; pad wrench ``wrench`` and multipliers ``lam0`` of
+    :func:`rig_start`) with
     the full tangent of Eq. 3 (element tangent, joint reactions
     ``sum_k lambda_k Phi_k,qq`` and the pad wrench's lever arms)::
 
@@ -658,8 +697,9 @@ def zero_load_compliance(sus, case, wrench, lam0, eps=1e-7):
     ``df/dF`` is the generalized force of a unit input at both patches
     (:func:`case_loads`).  The angle derivatives along ``dq/dF`` are
     central differences of :meth:`Suspension.wheel_angles` on the exact
-    update with step ``eps`` (angles are smooth in the pose: error
-    ``O(eps^2)``).
+    update, the largest coordinate stepped by ``eps`` [m or rad] (angles
+    are smooth in the pose: truncation ``O(eps^2)``, round-off
+    ``~1e-16 / eps``).
 
     Returns
     -------
@@ -667,25 +707,30 @@ def zero_load_compliance(sus, case, wrench, lam0, eps=1e-7):
         ``toe`` and ``camber`` derivatives [rad per N or N m].
     """
     model = sus.model
-    ref = model.ref
+    ref = model.ref if start is None else start
     base = case_loads(sus, case, 1.0, wrench)
     asm = model.assemble(ref, lam0, base(0.0))
     df = _generalized(model, ref, base(1.0)) - _generalized(model, ref, base(0.0))
     dq, _ = _kkt_solve(asm.K, asm.Phi_q, df, np.zeros(asm.Phi_q.shape[0]),
                        f"{case}: zero-load tangent")
-    plus = sus.wheel_angles(ref.update(eps * dq), "left")
-    minus = sus.wheel_angles(ref.update(-eps * dq), "left")
-    d = (np.array(plus) - np.array(minus)) / (2.0 * eps)
+    # Step eps [m or rad] on the largest coordinate: dq itself is per N
+    # (~1e-6), and a pose change of eps * 1e-6 would drown the angle
+    # difference in the round-off of the angles themselves.
+    t = eps / max(np.abs(dq).max(), 1e-300)
+    plus = sus.wheel_angles(ref.update(t * dq), "left")
+    minus = sus.wheel_angles(ref.update(-t * dq), "left")
+    d = (np.array(plus) - np.array(minus)) / (2.0 * t)
     return {"toe": float(d[0]), "camber": float(d[1])}
 
 
-def _metrics(sus, cfg, side):
-    model = sus.model
+def _metrics(sus, cfg, side, origin):
+    """Curves at ``cfg``; travel and track change from ``origin`` (the
+    rig's start), angles and axis geometry absolute."""
     si = sus.sides[side]
     toe, camber = sus.wheel_angles(cfg, side)
     kpi, caster, scrub, trail = sus.steering_axis(cfg, side)
-    dwc = cfg.point(si.wheel_centre) - model.ref.point(si.wheel_centre)
-    dpatch = cfg.point(si.contact_patch) - model.ref.point(si.contact_patch)
+    dwc = cfg.point(si.wheel_centre) - origin.point(si.wheel_centre)
+    dpatch = cfg.point(si.contact_patch) - origin.point(si.contact_patch)
     return {
         "travel_mm": 1e3 * dwc[2],
         "toe_deg": math.degrees(toe),
@@ -699,16 +744,17 @@ def _metrics(sus, cfg, side):
     }
 
 
-def _solve_case(sus, case, amplitude, n, method, wrench, lam0):
-    """Sweep ``-amplitude .. +amplitude`` as two load paths from the design
-    state; returns load factors (-1..1) and configurations."""
+def _solve_case(sus, case, amplitude, n, method, wrench, lam0, start):
+    """Sweep ``-amplitude .. +amplitude`` as two load paths from the rig's
+    start; returns load factors (-1..1) and configurations."""
     halves = []
     for sign in (-1.0, 1.0):
         loads = case_loads(sus, case, sign * amplitude, wrench)
         if method == "incremental":
-            path = solve_incremental(sus, loads, n)
+            path = solve_incremental(sus, loads, n, start=start)
         elif method == "exact":
-            path = solve_exact(sus, loads, alphas=np.linspace(0.0, 1.0, n + 1), lam0=lam0)
+            path = solve_exact(sus, loads, alphas=np.linspace(0.0, 1.0, n + 1), start=start,
+                               lam0=lam0)
         else:
             raise SpmdError(f"method {method!r}: allowed incremental, exact")
         halves.append((sign * path.alpha, path.configs))
@@ -718,13 +764,14 @@ def _solve_case(sus, case, amplitude, n, method, wrench, lam0):
 
 def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=2000.0,
                   mz=100.0, cases=tuple(LOAD_CASES), method="incremental",
-                  strut_mount="point"):
+                  strut_mount="point", linearization="design"):
     """Run the SPMD load cases and return their curves (JSON-able).
 
     Each case sweeps its input from ``-amplitude`` to ``+amplitude`` as two
-    load paths from the design state (``n_increments`` each).  For wheel
-    travel the pad force amplitude is the linear wheel rate (Eq. 4) times
-    ``travel``; the travel actually reached is in the curves.
+    load paths from the rig's start (``n_increments`` each, :func:`rig_start`).
+    For wheel travel the pad force amplitude is the linear wheel rate
+    (:func:`linear_wheel_rate`) times ``travel``; the travel actually
+    reached is in the curves, measured from the start.
 
     Parameters
     ----------
@@ -744,6 +791,10 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
     strut_mount : {"point", "rod"}
         Strut top mount on a material point of the knuckle (default) or on
         the strut rod (:func:`fmus.suspension.mcpherson.build_suspension`).
+    linearization : {"design", "equilibrium"}
+        Start at the design position held by the design pad wrench
+        (default), or at the static equilibrium under the wheel load on
+        vertical pads (:func:`rig_start`).
 
     Returns
     -------
@@ -759,7 +810,11 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
         (per 100 N m for the torque) for force cases).  Toe-in, camber top
         outward and track change outward are positive.  Force cases also
         carry ``zero_load_compliance`` (left side, exact tangent,
-        :func:`zero_load_compliance`).
+        :func:`zero_load_compliance`).  Non-default options add
+        ``strut_mount`` / ``linearization``; at the equilibrium start
+        ``design_pad_wrench`` is replaced by ``static_pad_load`` (same
+        layout) and ``static_travel_mm`` (wheel-centre travel from the design
+        position to the start, left side) is added.
     """
     unknown = [c for c in cases if c not in LOAD_CASES]
     if unknown:
@@ -767,22 +822,30 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
     for name, val in (("travel", travel), ("fx", fx), ("fy", fy), ("mz", mz)):
         if not (np.isfinite(val) and val > 0):
             raise SpmdError(f"{name} = {val!r}: must be a finite number > 0")
-    free = spmd_model(vehicle, strut_mount=strut_mount)
-    rigs = {False: (free, *design_pad_wrench(free))}
+    free = spmd_model(vehicle, strut_mount=strut_mount, linearization=linearization)
+    rigs = {False: (free, *rig_start(free))}
     out = {"method": method, "increments": int(n_increments),
-           "vehicle": free.vehicle.get("vehicle", {}).get("name", ""),
-           "design_pad_wrench": {s: {"force_N": w[0].tolist(), "moment_Nm": w[1].tolist()}
-                                 for s, w in rigs[False][1].items()},
-           "linear_wheel_rate_N_per_mm": {}, "cases": {}}
+           "vehicle": free.vehicle.get("vehicle", {}).get("name", "")}
+    if strut_mount != "point":
+        out["strut_mount"] = strut_mount
+    pads = {s: {"force_N": w[0].tolist(), "moment_Nm": w[1].tolist()}
+            for s, w in rigs[False][1].items()}
+    if linearization == "design":
+        out["design_pad_wrench"] = pads
+    else:
+        wc = free.sides["left"].wheel_centre
+        out.update(linearization=linearization, static_pad_load=pads, static_travel_mm=1e3 * float(
+            free.operating_point.point(wc)[2] - free.model.ref.point(wc)[2]))
+    out.update(linear_wheel_rate_N_per_mm={}, cases={})
     for case in cases:
         desc, inp, unit = LOAD_CASES[case]
         travel_case = case in TRAVEL_CASES
         if not travel_case and True not in rigs:
             # The force cases need the wheel held up: same vehicle, plus
-            # the tire's vertical spring (its design wrench is the same).
-            supported = spmd_model(free.vehicle, tire_support=True, strut_mount=strut_mount)
-            rigs[True] = (supported, *design_pad_wrench(supported))
-        sus, wrench, lam0 = rigs[not travel_case]
+            # the tire's vertical spring (unloaded at the start, which it keeps).
+            supported = spmd_model(free.vehicle, True, strut_mount, linearization)
+            rigs[True] = (supported, *rig_start(supported))
+        sus, wrench, lam0, start = rigs[not travel_case]
         if travel_case:
             rate = linear_wheel_rate(sus, case)
             out["linear_wheel_rate_N_per_mm"][case] = rate / 1e3
@@ -790,7 +853,8 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
         else:
             amplitude = {"longitudinal_force": fx, "lateral_force": fy,
                          "aligning_torque": mz}[case]
-        alpha, configs = _solve_case(sus, case, amplitude, n_increments, method, wrench, lam0)
+        alpha, configs = _solve_case(sus, case, amplitude, n_increments, method, wrench, lam0,
+                                     start)
         load = alpha * amplitude
         entry = {"description": desc, "input": inp, "unit": unit, "amplitude": amplitude,
                  "load": load.tolist()}
@@ -799,12 +863,12 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
             # (whose zero-load value carries the sweep's discretization).
             tag = "kN" if unit == "N" else "100Nm"
             per = 1e3 if unit == "N" else 1e2
-            c = zero_load_compliance(sus, case, wrench, lam0)
+            c = zero_load_compliance(sus, case, wrench, lam0, start=start)
             entry["zero_load_compliance"] = {
                 f"steer_deg_per_{tag}": math.degrees(c["toe"]) * per,
                 f"camber_deg_per_{tag}": math.degrees(c["camber"]) * per}
         for side in SIDES:
-            rows = [_metrics(sus, c, side) for c in configs]
+            rows = [_metrics(sus, c, side, start) for c in configs]
             curves = {k: np.array([r[k] for r in rows]) for k in rows[0]}
             own = side_load(case, side, load)
             curves["load"] = own

@@ -1,0 +1,104 @@
+"""The physical K&C rig: start at the static equilibrium under the wheel
+load on vertical pads (``linearization="equilibrium"``), no design wrench;
+and the strut rod in the rig (``strut_mount="rod"``).
+
+Independent truths: the exact residual of Eq. 1-2 at the start
+(:meth:`Model.residual`), central differences of the exact nonlinear solver
+(:func:`fmus.suspension.spmd.solve_exact`) for the zero-load tangent, and
+the geometry of the knuckle's strut axis for the rod.
+
+Tolerances: the equilibrium is solved to a force residual of 1e-9 of the
+largest force (~6 kN), so 1e-5 N.  Zero-load tangent as in
+``test_kc_tangent`` (rtol 1e-5; a missing stiffness term moves it by
+percent).  The rod's clamp point lies on the knuckle's strut axis, so the
+axis misses the mount by the bushing's radial deflection divided by the
+cosine of the strut's tilt against the mount's axis (< 3 deg here, so
+within 2e-3 of it); a mount on a material point misses it by millimetres
+more at -80 mm (the strut telescopes ~90 mm).
+"""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from fmus.suspension import spmd
+from fmus.suspension.multibody import StrutMount
+
+
+@pytest.fixture(scope="module")
+def rig():
+    sus = spmd.spmd_model(None, tire_support=True, linearization="equilibrium")
+    return (sus, *spmd.rig_start(sus))
+
+
+def test_start_is_an_equilibrium_on_vertical_pads(rig):
+    sus, wrench, lam, start = rig
+    W = sus.vehicle["tire"]["wheel_load_N"]
+    for side in spmd.SIDES:
+        assert_allclose(wrench[side][0], [0.0, 0.0, W], rtol=0, atol=0)
+        assert not np.any(wrench[side][1])
+    loads = spmd.case_loads(sus, "lateral_force", 1.0, wrench)(0.0)
+    f, phi = sus.model.residual(start, lam, loads)
+    assert np.abs(f).max() < 1e-5
+    assert np.abs(phi).max() < 1e-12
+    # The shipped design position is not an equilibrium for the wheel load
+    # (the design wrench pushes 5.4 kN up): the start is far from it.
+    wc = sus.sides["left"].wheel_centre
+    assert start.point(wc)[2] - sus.model.ref.point(wc)[2] < -0.01
+
+
+@pytest.mark.parametrize("case, h", [("longitudinal_force", 20.0), ("lateral_force", 20.0),
+                                     ("aligning_torque", 1.0)])
+def test_zero_load_tangent_at_the_equilibrium_start(rig, case, h):
+    sus, wrench, lam, start = rig
+    c = spmd.zero_load_compliance(sus, case, wrench, lam, start=start)
+    angles = []
+    for sign in (-1.0, 1.0):
+        path = spmd.solve_exact(sus, spmd.case_loads(sus, case, sign * h, wrench),
+                                alphas=np.array([0.0, 1.0]), start=start, lam0=lam)
+        angles.append(np.array(sus.wheel_angles(path.final, "left")))
+    fd = (angles[1] - angles[0]) / (2 * h)
+    assert_allclose([c["toe"], c["camber"]], fd, rtol=1e-5)
+
+
+def test_equilibrium_rig_curves_start_at_zero():
+    out = spmd.spmd_analysis(n_increments=4, cases=("parallel_travel", "lateral_force"),
+                             linearization="equilibrium")
+    assert "design_pad_wrench" not in out and out["linearization"] == "equilibrium"
+    assert out["static_travel_mm"] < -10.0
+    for e in out["cases"].values():
+        i = len(e["load"]) // 2
+        assert e["load"][i] == 0.0
+        assert e["left"]["travel_mm"][i] == 0.0 and e["left"]["track_change_mm"][i] == 0.0
+    # Bump raises the wheel from the start by about travel = 80 mm at the
+    # linear rate (the rate stiffens in bump: less, but more than half).
+    assert 40.0 < out["cases"]["parallel_travel"]["left"]["travel_mm"][-1] < 80.0
+
+
+def _miss(sus, cfg, side="left"):
+    """Distance of the strut top mount from the knuckle's strut axis [m]
+    and the mount's radial deflection [m]."""
+    el = next(e for e in sus.model.elements if e.name == f"top_mount_{side}")
+    k = sus.sides[side].knuckle
+    top = el.mi.local  # on ground
+    p = cfg.point(el.mj)
+    a = cfg.R[k] @ (sus.model.ref.R[k].T @ el.frame[:, 2])
+    w = top - p
+    return np.linalg.norm(w - (w @ a) * a), np.linalg.norm(el.deflection(cfg)[:2])
+
+
+def test_rod_stays_in_the_mount_at_full_rebound():
+    res = {}
+    for mount in ("rod", "point"):
+        sus = spmd.spmd_model(strut_mount=mount)
+        wrench, lam0 = spmd.design_pad_wrench(sus)
+        rate = spmd.linear_wheel_rate(sus)
+        path = spmd.solve_exact(sus, spmd.case_loads(sus, "parallel_travel", -0.08 * rate,
+                                                     wrench), 4, lam0=lam0)
+        res[mount] = _miss(sus, path.final)
+        top = next(e for e in sus.model.elements if e.name == "top_mount_left")
+        assert isinstance(top, StrutMount) == (mount == "rod")
+    miss, radial = res["rod"]
+    assert miss == pytest.approx(radial, rel=2e-3)
+    miss, radial = res["point"]
+    assert miss > radial + 2e-3
