@@ -44,7 +44,10 @@ lateral force and an aligning torque at the contact patches with the wheel
 held vertically by a tire contact spring.  The design (reference)
 configuration carries the strut spring preload with undeflected bushings;
 the pad wrench that holds it there (:func:`design_pad_wrench`) is applied
-as a constant dead load, so zero load increment means zero travel.
+as a constant dead load, so zero load increment means zero travel.  With
+``linearization="equilibrium"`` the rig starts instead from the static
+equilibrium under the wheel load on vertical pads (:func:`rig_start`), and
+travel is measured from there.
 
 Units: SI inside ([m], [rad], [N], [N m]); the result curves use [mm],
 [deg], [N], [N/mm] and say so in their keys.
@@ -762,6 +765,25 @@ def _solve_case(sus, case, amplitude, n, method, wrench, lam0, start):
     return (np.concatenate([a_neg[::-1], a_pos[1:]]), c_neg[::-1] + c_pos[1:])
 
 
+def _header(free, wrench, method, n_increments, strut_mount, linearization):
+    """Head of :func:`spmd_analysis`'s result: the default rig's keys, plus
+    the options and the start's travel when they are not the default."""
+    out = {"method": method, "increments": int(n_increments),
+           "vehicle": free.vehicle.get("vehicle", {}).get("name", "")}
+    if strut_mount != "point":
+        out["strut_mount"] = strut_mount
+    pads = {s: {"force_N": w[0].tolist(), "moment_Nm": w[1].tolist()} for s, w in wrench.items()}
+    if linearization == "design":
+        out["design_pad_wrench"] = pads
+    else:
+        wc = free.sides["left"].wheel_centre
+        out.update(linearization=linearization, static_pad_load=pads,
+                   static_travel_mm=1e3 * float(free.operating_point.point(wc)[2]
+                                                - free.model.ref.point(wc)[2]))
+    out.update(linear_wheel_rate_N_per_mm={}, cases={})
+    return out
+
+
 def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=2000.0,
                   mz=100.0, cases=tuple(LOAD_CASES), method="incremental",
                   strut_mount="point", linearization="design"):
@@ -824,19 +846,7 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
             raise SpmdError(f"{name} = {val!r}: must be a finite number > 0")
     free = spmd_model(vehicle, strut_mount=strut_mount, linearization=linearization)
     rigs = {False: (free, *rig_start(free))}
-    out = {"method": method, "increments": int(n_increments),
-           "vehicle": free.vehicle.get("vehicle", {}).get("name", "")}
-    if strut_mount != "point":
-        out["strut_mount"] = strut_mount
-    pads = {s: {"force_N": w[0].tolist(), "moment_Nm": w[1].tolist()}
-            for s, w in rigs[False][1].items()}
-    if linearization == "design":
-        out["design_pad_wrench"] = pads
-    else:
-        wc = free.sides["left"].wheel_centre
-        out.update(linearization=linearization, static_pad_load=pads, static_travel_mm=1e3 * float(
-            free.operating_point.point(wc)[2] - free.model.ref.point(wc)[2]))
-    out.update(linear_wheel_rate_N_per_mm={}, cases={})
+    out = _header(free, rigs[False][1], method, n_increments, strut_mount, linearization)
     for case in cases:
         desc, inp, unit = LOAD_CASES[case]
         travel_case = case in TRAVEL_CASES
