@@ -96,6 +96,14 @@ def test_rod_stays_in_the_mount_at_full_rebound():
         path = spmd.solve_exact(sus, spmd.case_loads(sus, "parallel_travel", -0.08 * rate,
                                                      wrench), 4, lam0=lam0)
         res[mount] = _miss(sus, path.final)
+        if mount == "rod":
+            # The incremental Eq. 5 sweep reaches the same state, first
+            # order in the increment (as for the point mount, test_spmd):
+            # doubling the increments halves the error (ratio 2 +- 10 %).
+            err = [spmd.configuration_error(spmd.solve_incremental(
+                sus, spmd.case_loads(sus, "parallel_travel", -0.08 * rate, wrench), n).final,
+                path.final) for n in (20, 40)]
+            assert 1.8 < err[0] / err[1] < 2.2 and err[1] < 2e-3, err
         top = next(e for e in sus.model.elements if e.name == "top_mount_left")
         assert isinstance(top, StrutMount) == (mount == "rod")
     miss, radial = res["rod"]

@@ -58,7 +58,7 @@ def energy(phi, mount):
     return 0.5 * K_R * delta(phi, mount) ** 2 + 0.5 * K_C * phi ** 2
 
 
-def d_energy(phi, mount, h=1e-5):
+def d_energy(phi, mount):
     """V'(phi) and V''(phi) by hand-differentiated closed forms."""
     c, s = math.cos(phi), math.sin(phi)
     if mount == "rod":
