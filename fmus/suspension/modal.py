@@ -29,7 +29,7 @@ import scipy.linalg as sla
 from .multibody import MultibodyError, null_space_basis
 
 __all__ = ["partition", "reduce", "ModalResult", "modal_analysis", "mac",
-           "label_mode"]
+           "label_mode", "operating_point_of", "assemble_linear"]
 
 
 def partition(Phi_q):
@@ -117,12 +117,12 @@ class ModalResult:
 _DIRS = ("x", "y", "z", "roll", "pitch", "yaw")
 
 
-def _operating_point(sus):
+def operating_point_of(sus):
     """Configuration the linear model is taken at (design or equilibrium)."""
     return getattr(sus, "operating_point", sus.model.ref)
 
 
-def _assemble(sus):
+def assemble_linear(sus):
     """The suspension's linear model at its operating point."""
     return sus.assemble() if hasattr(sus, "assemble") else sus.model.assemble()
 
@@ -151,7 +151,7 @@ def label_mode(sus, q, M, S):
         motion = np.zeros(4)
         for s in ("left", "right"):
             si = sus.sides[s]
-            w = mdl.marker_jacobian(_operating_point(sus), si.wheel_centre) @ q
+            w = mdl.marker_jacobian(operating_point_of(sus), si.wheel_centre) @ q
             rot = q[6 * si.knuckle + 3:6 * si.knuckle + 6]
             # wheel-centre x, z; camber = lateral + roll of the wheel about
             # x at the tire radius; steer = yaw at the tire radius.
@@ -191,7 +191,7 @@ def modal_analysis(sus, method="partition", asm=None, damped=True):
         Also solve the damped (complex) eigenproblem; modes are matched to
         the undamped ones by MAC.
     """
-    asm = _assemble(sus) if asm is None else asm
+    asm = assemble_linear(sus) if asm is None else asm
     MD, CD, KD, D = reduce(asm, method)
     w2, Psi = sla.eigh(KD, MD)
     f = np.sqrt(np.clip(w2, 0.0, None)) / (2 * math.pi)

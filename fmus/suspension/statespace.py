@@ -29,10 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .modal import _assemble, _operating_point, partition
+from .modal import assemble_linear, operating_point_of, partition
 
 __all__ = ["StateSpaceModel", "state_space_matrices", "to_statespace", "input_names",
-           "output_names", "INPUTS", "OUTPUTS"]
+           "output_names", "input_map", "INPUTS", "OUTPUTS"]
 
 _SIGN = {"left": 1.0, "right": -1.0}
 
@@ -107,13 +107,14 @@ class StateSpaceModel:
         return np.abs(self.D) > 1e-12 * max(scale, 1e-300)
 
 
-def _input_map(sus):
-    """F (n, n_in): inputs -> generalized forces."""
+def input_map(sus):
+    """Input map F (n, n_in) [N or N m per input unit]: the Eq. 13 inputs
+    (wheel-centre forces and moments, rack force) -> generalized forces."""
     mdl = sus.model
     cols = []
     for s in ("left", "right"):
         si = sus.sides[s]
-        B = mdl.marker_jacobian(_operating_point(sus), si.wheel_centre)
+        B = mdl.marker_jacobian(operating_point_of(sus), si.wheel_centre)
         R = mdl.rotation_rows(si.knuckle)
         cols += [B[k] for k in range(3)] + [R[k] for k in range(3)]
     rack = np.zeros(mdl.n)
@@ -125,11 +126,11 @@ def _input_map(sus):
 def state_space_matrices(sus, asm=None) -> StateSpaceModel:
     """A, B, C, D of Eq. 13 for a built suspension (any condition)."""
     mdl = sus.model
-    asm = _assemble(sus) if asm is None else asm
+    asm = assemble_linear(sus) if asm is None else asm
     Dm, v_idx, _ = partition(asm.Phi_q)
     n, k = Dm.shape
     MD, CD, KD = Dm.T @ asm.M @ Dm, Dm.T @ asm.C @ Dm, Dm.T @ asm.K @ Dm
-    F = _input_map(sus)
+    F = input_map(sus)
     nin = F.shape[1]
     Minv = np.linalg.inv(MD)
     A = np.block([[np.zeros((k, k)), np.eye(k)], [-Minv @ KD, -Minv @ CD]])
@@ -145,7 +146,7 @@ def state_space_matrices(sus, asm=None) -> StateSpaceModel:
 
     for s in ("left", "right"):
         si = sus.sides[s]
-        Bw = mdl.marker_jacobian(_operating_point(sus), si.wheel_centre)
+        Bw = mdl.marker_jacobian(operating_point_of(sus), si.wheel_centre)
         for c in range(3):
             out(Bw[c] @ Pq)
         for c in range(3):

@@ -153,7 +153,7 @@ def _rack_force_rows(sus):
     ``lambda = pinv(Phi_q^T) (F u - M D v'' - C D v' - K D v)``, the same
     formula as :func:`fmus.suspension.statespace.state_space_matrices`."""
     from fmus.suspension.modal import partition
-    from fmus.suspension.statespace import _input_map, state_space_matrices
+    from fmus.suspension.statespace import input_map, state_space_matrices
 
     asm = sus.assemble()
     ss = state_space_matrices(sus, asm)
@@ -163,7 +163,7 @@ def _rack_force_rows(sus):
     Pv = np.hstack([np.zeros((n, k)), Dm])
     P = np.linalg.pinv(asm.Phi_q.T)
     lam_x = P @ (-asm.M @ Dm @ ss.A[k:] - asm.C @ Pv - asm.K @ Pq)
-    lam_u = P @ (_input_map(sus) - asm.M @ Dm @ ss.B[k:])
+    lam_u = P @ (input_map(sus) - asm.M @ Dm @ ss.B[k:])
     ry = 6 * sus.rack + 1
     Cx, Du = [], []
     for side in ("left", "right"):

@@ -135,8 +135,8 @@ def kc_section(vehicle, png_dir, quick=False):
 def kc_blocks(result, pngs=(), fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
     """Tables (rows at fractions of each case's amplitude, both sides;
     as ``shimmy spmd``) and the per-case PNGs."""
-    from fmus.suspension.spmd import side_load as _side_load
-    from orchestrator.report.spmd import COLUMNS, rate_key as _rate_key
+    from fmus.suspension.spmd import side_load
+    from orchestrator.report.spmd import COLUMNS, rate_key
 
     blocks = [Paragraph(
         f"Quasi-static K&C on the SPMD rig model (body fixed, rack locked), "
@@ -149,7 +149,7 @@ def kc_blocks(result, pngs=(), fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
                             formats=[None, ".2f"]))
     by_case = {os.path.basename(p)[5:-4]: p for p in pngs}
     for case, e in result["cases"].items():
-        rk = _rate_key(e)
+        rk = rate_key(e)
         rate_hdr = {"wheel_rate_N_per_mm": "wheel rate [N/mm]",
                     "compliance_steer_deg_per_kN": "compliance steer [deg/kN]",
                     "compliance_steer_deg_per_100Nm": "compliance steer [deg/100 N m]"}[rk]
@@ -161,7 +161,7 @@ def kc_blocks(result, pngs=(), fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
         for side in ("left", "right"):
             for fr in fractions:
                 x = fr * e["amplitude"]
-                vals = [_side_load(case, side, x) if k == "load"
+                vals = [side_load(case, side, x) if k == "load"
                         else float(np.interp(x, load, np.asarray(e[side][k])))
                         for k, _, _ in cols]
                 rows.append([side] + [0.0 if abs(v) < 1e-9 else v for v in vals])
