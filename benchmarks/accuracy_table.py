@@ -54,11 +54,9 @@ def rel_rms(a, b):
 
 
 def fmu_paths(fmu_dir):
-    if fmu_dir:
-        return {m: Path(fmu_dir) / f"{m}.fmu" for m in ("Suspension", "Tire", "Road",
-                                                        "Steering")}
-    from orchestrator.cosim.fmu_cache import ensure_fmus
-    return ensure_fmus()
+    from orchestrator.cosim.fmu_cache import fmu_paths as paths
+
+    return paths(fmu_dir)
 
 
 def cosim(paths, case, T, h, alg, ext, evaluation_point=None, input_derivatives=True):

@@ -47,6 +47,7 @@ from pathlib import Path
 from urllib.parse import quote, unquote, urlparse
 from xml.etree import ElementTree as ET
 
+from orchestrator.cosim.files import atomic_write
 from orchestrator.cosim.model_description import (
     ModelDescriptionError,
     Variable,
@@ -212,24 +213,6 @@ def _check_writable(system):
             raise SspError(f"component {c.name!r}: step_ratio {c.step_ratio} must be >= 1")
 
 
-def _atomic_write(path, write):
-    """Call ``write(tmp_path)`` then rename the temporary file to ``path``."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
-                               dir=str(path.parent.resolve()))
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
 def write_ssd(system: System, path: str | Path) -> Path:
     """Write ``system`` as a ``.ssd`` whose FMU sources are relative to the
     ``.ssd``'s folder (written atomically)."""
@@ -245,7 +228,7 @@ def write_ssd(system: System, path: str | Path) -> Path:
             rel = src.as_uri()
         sources[c.name] = _source_uri(rel)
     data = _ssd_bytes(system, sources)
-    _atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
+    atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
     return path
 
 
@@ -279,7 +262,7 @@ def write_ssp(system: System, path: str | Path) -> Path:
             for src, arcname in resources.items():
                 z.write(src, arcname, compress_type=zipfile.ZIP_STORED)  # FMUs are zips
 
-    _atomic_write(path, write)
+    atomic_write(path, write)
     return path
 
 
