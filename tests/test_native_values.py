@@ -92,11 +92,15 @@ def _inputs(unit, rng):
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_get_set_same_bits_as_python_path(model, fmu_paths, pure_paths):
+def test_get_set_same_bits_as_python_path(model, fmu_paths, pure_paths, monkeypatch):
     """Sets, gets right after them (FEEDTHROUGH refresh), steps and gets of
     every Real, Integer and Boolean through the loader's arrays equal the
     pythonfmu-only build bit for bit (the arithmetic is the same Python
-    code: any difference is a stale or lost value, so no tolerance)."""
+    code: any difference is a stale or lost value, so no tolerance).  The
+    LTI fast path (steps in C, other arithmetic order) is off here
+    (``SHIMMY_FMU_LTI=0``); tests/test_lti_fast_path.py compares it with
+    the Python path to round-off."""
+    monkeypatch.setenv("SHIMMY_FMU_LTI", "0")
     native, pure = Unit(fmu_paths[model], "native"), Unit(pure_paths[model], "pure")
     try:
         for u in (native, pure):

@@ -269,6 +269,7 @@ def build_loader(model_id: str, out: Path, cfg: dict | None = None) -> Path:
         cmd = [*_compiler(), "-shared", "-fPIC", "-O2", "-std=gnu11", "-Wall",
                "-fvisibility=hidden", "-pthread", "-I", td, "-I", str(_fmi_headers()),
                str(NATIVE_DIR / "loader.c"), "-o", str(out), "-ldl",
+               "-lm", "-ffp-contract=off",  # the LTI sums in the order written
                "-Wl,-z,nodelete"]  # it may own a live thread: never unmapped
         try:
             res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)

@@ -36,6 +36,19 @@ inputs set since the outputs were computed), ``initialized`` and
 outputs stale, and the loader then passes the next get to the slave, which
 recomputes them first.
 
+LTI fast path: a slave that is linear time-invariant for a step size sets
+``LTI_STATE`` (its one state array) and describes its step with
+:meth:`TableSlave.lti_step` (:class:`LtiStep`).  At its first step of a
+size ``h`` the matrices for ``h`` are registered with the loader, which
+does that step and then every step of that size, and the refresh of stale
+outputs, in C without calling the slave.  The state vector is a numpy view
+of the loader's buffer (assigning copies into it) and the time of the last
+step a slot of the loader, so FMU states, a failed step's rollback and
+reset see what C computed; outputs are pulled back from the arrays too
+while matrices are registered.  Whatever the loader does not cover comes
+here as before; a setup turns the fast path off until the next step.
+``SHIMMY_FMU_LTI=0`` keeps every step in Python (:meth:`advance`).
+
 Without the loader, ``get_real`` and ``set_real`` are overridden with a
 fast path (value reference -> name tables built once; one dict operation
 and one range comparison per value) in front of pythonfmu's per-variable
@@ -64,6 +77,7 @@ Shipped inside every FMU: imports the standard library, numpy and pythonfmu.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -78,7 +92,8 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from .variables import FmuInputError, check_table
 
-__all__ = ["TableSlave", "FmuInputError", "FmuStateError", "FmuCallError", "TIME_RTOL"]
+__all__ = ["TableSlave", "LtiStep", "FmuInputError", "FmuStateError", "FmuCallError",
+           "TIME_RTOL"]
 
 #: Relative tolerance of the time check: ``currentCommunicationPoint`` may
 #: differ from the end of the last step by ``TIME_RTOL * max(1, |t|)``.  A
@@ -158,6 +173,107 @@ def _bind_channel(slave):
                              ctypes.POINTER(ctypes.c_size_t)])
     index = _loader_function(slave, "shimmy_fmu_var_index", ctypes.c_long, [ctypes.c_uint])
     return None if bind is None or index is None else (bind, index)
+
+
+def _lti_channel(slave):
+    """The loader's LTI fast path (``native/loader.c``, "LTI fast path"):
+    ``(state, time, register, off, has, step)`` ctypes functions, or None without the
+    loader or with ``SHIMMY_FMU_LTI=0`` in the environment (every step in
+    Python: the reference the fast path is tested against)."""
+    if os.environ.get("SHIMMY_FMU_LTI", "1") == "0":
+        return None
+    import ctypes
+    dbl = ctypes.POINTER(ctypes.c_double)
+    size = ctypes.c_size_t
+    state = _loader_function(slave, "shimmy_fmu_lti_state", dbl, [size])
+    time = _loader_function(slave, "shimmy_fmu_lti_time", dbl, [])
+    off = _loader_function(slave, "shimmy_fmu_lti_off", None, [])
+    register = _loader_function(
+        slave, "shimmy_fmu_lti_set", ctypes.c_int,
+        [ctypes.c_double, size, size, size, size] + [dbl] * 5
+        + [ctypes.POINTER(ctypes.c_long)] * 2
+        + [ctypes.POINTER(ctypes.c_uint), ctypes.POINTER(ctypes.c_int),
+           ctypes.POINTER(ctypes.c_long), ctypes.c_int])
+    has = _loader_function(slave, "shimmy_fmu_lti_has", ctypes.c_int, [ctypes.c_double])
+    step = _loader_function(slave, "shimmy_fmu_lti_step", ctypes.c_int,
+                            [ctypes.c_double, ctypes.c_double])
+    if None in (state, time, off, register, has, step):
+        return None
+    return state, time, register, off, has, step
+
+
+@dataclasses.dataclass(frozen=True)
+class LtiStep:
+    """The discrete step of a slave that is linear time-invariant for one
+    step size ``h`` (what :meth:`TableSlave.lti_step` returns; the native
+    loader then does those steps in C)::
+
+        x+ = phi x + gamma u + gamma_d d        (d: input derivatives)
+        y  = c x + d u                          (after a set; after a step
+                                                 with x+ and the step-end u)
+
+    Attributes
+    ----------
+    phi, gamma : numpy.ndarray
+        ``(nx, nx)`` and ``(nx, nu)`` step matrices of the state vector
+        (the slave's ``LTI_STATE`` attribute, in its units).
+    c, d : numpy.ndarray
+        ``(ny, nx)`` and ``(ny, nu)`` output matrices.
+    inputs, outputs : tuple of str
+        Names of the Real inputs (columns) and Real outputs (rows); the
+        outputs must be every Real output of the slave.
+    gamma_d : numpy.ndarray or None
+        ``(nx, nd)``: the step's dependence on the input derivatives.
+    derivatives : tuple of (str, int)
+        ``(input name, order)`` of each derivative column, as
+        :meth:`TableSlave.input_derivative` reads them (0 when not set).
+    end_input : tuple of (str, str) or None
+        ``(k, m)``: right after a step the outputs use input ``k`` at the
+        step end, ``u_k + h (u_m + h (d1 / 2 + h d2 / 6))`` with ``d1``,
+        ``d2`` the first and second derivatives of input ``m`` (0 when not
+        among ``derivatives``), until inputs are set.
+    sequential : bool
+        The slave's Python code sums each row left to right over
+        ``[x, u, d]`` as scalars (the loader then does the same: the same
+        bits); False: as numpy's ``A @ x + B @ u`` (equal to round-off).
+    """
+
+    phi: np.ndarray
+    gamma: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+    inputs: tuple
+    outputs: tuple
+    gamma_d: np.ndarray | None = None
+    derivatives: tuple = ()
+    end_input: tuple | None = None
+    sequential: bool = False
+
+
+class _LtiState:
+    """The state vector of an LTI slave (``LTI_STATE``): a numpy view of a
+    buffer of the native loader, which steps it in C, or an array of the
+    slave's own without the loader.  Assigning copies into the buffer, so
+    the loader and every restore (a failed step, an FMU state) see one
+    vector; a vector of another length gets a new buffer."""
+
+    def __set_name__(self, owner, name):
+        self.key = "_lti_state_" + name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        try:
+            return obj.__dict__[self.key]
+        except KeyError:
+            raise AttributeError(self.key[len("_lti_state_"):]) from None
+
+    def __set__(self, obj, value):
+        a = np.asarray(value, dtype=float)
+        buf = obj.__dict__.get(self.key)
+        if buf is None or buf.shape != a.shape:
+            buf = obj.__dict__[self.key] = obj._lti_buffer(a.shape)
+        buf[...] = a
 
 
 #: Positions in the flags the loader and the slave share (``loader.c``,
@@ -280,13 +396,22 @@ class TableSlave(Fmi2Slave):
     #: True: the FMU declares ``canInterpolateInputs`` and its ``advance``
     #: reads the master's input derivatives with :meth:`input_derivative`.
     INTERPOLATE_INPUTS = False
+    #: name of the one state array of a slave whose :meth:`lti_step`
+    #: describes its step (the native loader then steps it in C); "" none
+    LTI_STATE = ""
     _entry_depth = 0
+    _lti_on = False  # steps registered with the loader (it may step in C)
+    _lti_in_c = False  # the LTI_STATE vector is the loader's buffer
     #: the loader's error channel for class-level calls (state bytes), set
     #: by the first instance
     _class_report = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
+        if cls.LTI_STATE and not isinstance(cls.__dict__.get(cls.LTI_STATE), _LtiState):
+            state = _LtiState()
+            state.__set_name__(cls, cls.LTI_STATE)
+            setattr(cls, cls.LTI_STATE, state)
         for name in _ENTRY_POINTS:
             func = cls.__dict__.get(name)
             if func is not None and not getattr(func, "_shimmy_entry", False):
@@ -309,6 +434,9 @@ class TableSlave(Fmi2Slave):
         native = _native_arrays(self)
         self._native = native is not None
         self._flags = native[2] if native else np.zeros(_N_FLAGS, dtype=np.intc)
+        self._lti = _lti_channel(self) if native and self.LTI_STATE else None
+        tbuf = self._lti[1]() if self._lti else None
+        self._tbuf = np.ctypeslib.as_array(tbuf, (1,)) if tbuf else np.full(1, math.nan)
         self.initialized = False
         self.terminated = False
         self.failed = None
@@ -393,6 +521,9 @@ class TableSlave(Fmi2Slave):
         names, idx, _ = self._real_in
         if names:
             vals.update(zip(names, self.real[idx].tolist()))
+        if self._lti_on:  # the loader may have stepped or refreshed
+            names, idx, _ = self._real_out
+            vals.update(zip(names, self.real[idx].tolist()))
         for (names, idx, _), conv in ((self._int_in, int), (self._bool_in, bool)):
             if names:
                 vals.update(zip(names, map(conv, self.ints[idx].tolist())))
@@ -406,6 +537,97 @@ class TableSlave(Fmi2Slave):
                 (self._int_all if everything else self._int_out, self.ints)):
             if names:
                 arr[idx] = values(vals)
+
+    @property
+    def _time(self):
+        """End of the last step [s] (None before fmi2SetupExperiment), in a
+        slot the loader shares: its LTI steps advance it."""
+        t = float(self._tbuf[0])
+        return None if t != t else t
+
+    @_time.setter
+    def _time(self, value):
+        self._tbuf[0] = math.nan if value is None else value
+
+    # ------------------------------------------------- LTI fast path
+    def _lti_buffer(self, shape):
+        """A zeroed buffer for the state vector (:class:`_LtiState`): the
+        loader's (the fast path is off until the next registration) when
+        the slave can step in C, else its own."""
+        self._lti_off()
+        if self._lti is not None and len(shape) == 1 and shape[0] > 0:
+            ptr = self._lti[0](shape[0])
+            if ptr:
+                buf = np.ctypeslib.as_array(ptr, shape)
+                buf[...] = 0.0
+                self._lti_in_c = True
+                return buf
+        self._lti_in_c = False
+        return np.zeros(shape)
+
+    def _lti_off(self):
+        """The loader steps this slave in Python again (its matrices may
+        change)."""
+        if self._lti_on:
+            self._lti[3]()
+            self._lti_on = False
+
+    def _lti_register(self, h):
+        """Register the discrete step for ``h`` [s] with the loader (at the
+        first step of that ``h``), once per step size and setup (the loader
+        keeps the last 16 step sizes).
+        A slave whose step the loader cannot do (:meth:`lti_step` None,
+        outputs it does not cover, other state arrays, a state vector of
+        its own) keeps stepping in Python."""
+        if self._lti is None or self._lti[4](h):
+            return
+        step = self.lti_step(h)
+        x = getattr(self, self.LTI_STATE, None)
+        if step is None or tuple(self.state_arrays) != (self.LTI_STATE,) \
+                or x is None or not self._lti_in_c \
+                or sorted(step.outputs) != sorted(self._real_out[0]):
+            return
+        import ctypes
+        vr_of = {sv.name: vr for vr, sv in self.vars.items()}
+        nx, nu, ny, nd = x.size, len(step.inputs), len(step.outputs), len(step.derivatives)
+
+        shapes = ((nx, nx), (nx, nu), (nx, nd), (ny, nx), (ny, nu))
+        mats = [np.ascontiguousarray(np.zeros(shape) if a is None else a, dtype=float)
+                for a, shape in zip((step.phi, step.gamma, step.gamma_d, step.c, step.d), shapes)]
+        if [m.shape for m in mats] != list(shapes):
+            return  # not a step the loader can do: Python keeps stepping
+        upos = np.array([self._pos[vr_of[n]] for n in step.inputs] or [0], dtype=np.int_)
+        ypos = np.array([self._pos[vr_of[n]] for n in step.outputs] or [0], dtype=np.int_)
+        dvr = np.array([vr_of[n] for n, _ in step.derivatives] or [0], dtype=np.uintc)
+        dord = np.array([k for _, k in step.derivatives] or [0], dtype=np.intc)
+        end = [-1, -1, -1, -1]
+        if step.end_input is not None:
+            k, m = step.end_input
+            ders = list(step.derivatives)
+            end = [step.inputs.index(k), step.inputs.index(m),
+                   ders.index((m, 1)) if (m, 1) in ders else -1,
+                   ders.index((m, 2)) if (m, 2) in ders else -1]
+        end = np.array(end, dtype=np.int_)
+        dbl, lng = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_long)
+        ok = self._lti[2](h, nx, nu, ny, nd, *(m.ctypes.data_as(dbl) for m in mats),
+                          upos.ctypes.data_as(lng), ypos.ctypes.data_as(lng),
+                          dvr.ctypes.data_as(ctypes.POINTER(ctypes.c_uint)),
+                          dord.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
+                          end.ctypes.data_as(lng), 1 if step.sequential else 0)
+        self._lti_on = bool(ok)
+
+    def _lti_step(self, t, h):
+        """The step from ``t`` over ``h`` [s] done by the loader (registered
+        first if needed), so that every step is the loader's arithmetic,
+        whichever host calls and whatever its step sizes; True if done (the
+        state, time and outputs are then in the loader's arrays), False: a
+        step for :meth:`advance` (no registration, a result not finite)."""
+        self._lti_register(h)
+        if not self._lti_on or not self._lti[5](t, h):
+            return False
+        names, idx, _ = self._real_out
+        self.values.update(zip(names, self.real[idx].tolist()))
+        return True
 
     @property
     def _stale(self):
@@ -703,6 +925,8 @@ class TableSlave(Fmi2Slave):
                 f"fmi2DoStep at t = {current_time!r} s, but this instance is at t = {t!r} s: "
                 "currentCommunicationPoint must be the end of the previous step (to go back, "
                 "restore a state saved there with fmi2SetFMUstate)")
+        if self._lti is not None and self._lti_step(current_time, step_size):
+            return True
         saved = self._save()
         try:
             self.advance(current_time, step_size)
@@ -752,6 +976,8 @@ class TableSlave(Fmi2Slave):
             self._restore(saved[1])
             raise
         self.initialized = state["initialized"]
+        if not self.initialized:
+            self._lti_off()
         self._time = state.get("time")
         self.terminated = state.get("terminated", False)
         self._stale = False  # the saved outputs were consistent with the saved inputs
@@ -822,6 +1048,7 @@ class TableSlave(Fmi2Slave):
             return None
 
     def _do_setup(self, params):
+        self._lti_off()  # new physics: the next step in Python registers them
         self.setup(params)
         self._setup_params = dict(params)
 
@@ -834,6 +1061,14 @@ class TableSlave(Fmi2Slave):
 
     def advance(self, t, h):  # pragma: no cover - abstract
         raise NotImplementedError
+
+    def lti_step(self, h: float) -> LtiStep | None:
+        """The discrete step for step size ``h`` [s] of a slave that is
+        linear time-invariant (with ``LTI_STATE`` set), for the native
+        loader's fast path; None (the default): every step in Python.  It
+        must be exactly what :meth:`advance` and :meth:`compute_outputs`
+        compute, up to round-off."""
+        return None
 
     def output_dependencies(self):
         """Output name -> list of input names it depends on directly

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..framework.slave import FmuInputError, TableSlave
+from ..framework.slave import FmuInputError, LtiStep, TableSlave
 from .interface import PARAMETER_FIELDS, VARIABLES
 from .steering import FEEDTHROUGH_STRUCTURE, SteeringIntegrator, SteeringParameterError, \
     SteeringParameters
@@ -38,6 +38,7 @@ class Steering(TableSlave):
     FEEDTHROUGH = True  # the torsion-bar torques depend directly on column_angle
     INTERPOLATE_INPUTS = True  # column acceleration and jerk from column_rate's derivatives
     state_arrays = ("x",)
+    LTI_STATE = "x"  # linear time-invariant: the native loader steps it in C
     _step_end = None
 
     def setup(self, params):
@@ -84,6 +85,18 @@ class Steering(TableSlave):
         self.x = np.array([p0 * x0 + p1 * x1 + gy * y + gv * v + ga * a + gj * j
                            for p0, p1, gy, gv, ga, gj in m])
         self._step_end = y + h * (v + h * (a / 2.0 + h * j / 6.0))
+
+    def lti_step(self, h: float) -> LtiStep:
+        """:meth:`advance` and :meth:`compute_outputs` for step ``h`` [s] as
+        matrices (the native loader does those steps in C, in the same
+        order of operations: the same bits).  Right after a step the
+        outputs use the column angle at the step end (``end_input``)."""
+        m = self.model.step_matrix(h)  # [Phi, Gamma_y, Gamma_v, Gamma_a, Gamma_j]
+        ss = self.model.ss
+        return LtiStep(phi=m[:, :2], gamma=m[:, 2:4], gamma_d=m[:, 4:6], c=ss.C, d=ss.D,
+                       inputs=("column_angle", "column_rate"), outputs=tuple(self.outputs),
+                       derivatives=(("column_rate", 1), ("column_rate", 2)),
+                       end_input=("column_angle", "column_rate"), sequential=True)
 
     def output_dependencies(self):
         D = self._D

@@ -25,7 +25,7 @@ import copy
 import numpy as np
 from scipy.linalg import expm
 
-from ..framework.slave import FmuInputError, TableSlave
+from ..framework.slave import FmuInputError, LtiStep, TableSlave
 from .interface import DEFAULT_VEHICLE, GEAR_FIELDS, VARIABLES
 from .mcpherson import build_suspension
 from .statespace import state_space_matrices
@@ -40,6 +40,7 @@ class Suspension(TableSlave):
     DESCRIPTION = ("McPherson front suspension (48-coordinate linear elasto-kinematic model, "
                    "Eq. 13 state space, rolling condition) of shimmy-cosim")
     state_arrays = ("x",)
+    LTI_STATE = "x"  # linear time-invariant: the native loader steps it in C
 
     def setup(self, params):
         vehicle = copy.deepcopy(DEFAULT_VEHICLE)
@@ -91,6 +92,14 @@ class Suspension(TableSlave):
         Ad, Bd = self._discrete(h)
         self._read_inputs()
         self.x = Ad @ self.x + Bd @ self.u
+
+    def lti_step(self, h: float) -> LtiStep:
+        """The step of :meth:`advance` and the outputs of
+        :meth:`compute_outputs` for step ``h`` [s] as matrices (the native
+        loader does those steps in C)."""
+        Ad, Bd = self._discrete(h)
+        return LtiStep(phi=Ad, gamma=Bd, c=self.ss.C, d=self.ss.D,
+                       inputs=tuple(self.ss.inputs), outputs=tuple(self.outputs))
 
     def output_dependencies(self):
         ft = self.ss.feedthrough

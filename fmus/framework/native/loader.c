@@ -28,7 +28,10 @@
  *      "Input derivatives" below);
  *   6. keeps the Real, Integer and Boolean values in arrays of its own and
  *      answers gets and input sets from them without entering Python (see
- *      "Variable values in C").
+ *      "Variable values in C");
+ *   7. steps linear time-invariant slaves in C from the discrete matrices
+ *      they register, and refreshes their direct-feedthrough outputs there
+ *      (see "LTI fast path").
  *
  * pythonfmu's re-instantiation refcount bug (findClass Py_DECREFs the
  * borrowed module dict) is worked around in the slave script written by
@@ -596,6 +599,44 @@ __attribute__((visibility("default"))) int shimmy_fmu_input_derivative(
 /* Flags the slave and the loader share (see "Variable values in C"). */
 enum { FLAG_STALE, FLAG_TERMINATED, FLAG_MARK_STALE, N_FLAGS };
 
+/* A state buffer the slave may still view (numpy) after it got a larger
+ * one: freed with the instance only. */
+typedef struct Retired {
+    double *p;
+    struct Retired *next;
+} Retired;
+
+/* The discrete LTI step for one step size (see "LTI fast path"). */
+typedef struct LtiStep {
+    double h;                   /* [s]; 0: unused */
+    double *mem;                /* the matrices below, one block */
+    const double *phi, *gam, *gd; /* nx x nx, nx x nu, nx x nd: x+ = phi x + gam u + gd d */
+    const double *cm, *dm;      /* ny x nx, ny x nu: y = cm x + dm u */
+} LtiStep;
+
+/* Step sizes registered at once: a host whose step size jitters in its last
+ * bits (libcosim converts integer nanoseconds: 13 distinct values of a 1 ms
+ * step over 10 s) still steps in C; the oldest is replaced first. */
+#define SHIMMY_LTI_STEPS 16
+
+/* The LTI fast path of an instance: its state vector, its registered steps. */
+typedef struct Lti {
+    int on;                     /* steps registered (shimmy_fmu_lti_off clears) */
+    size_t nx, nu, ny, nd;      /* states, inputs, outputs, input derivatives */
+    size_t cap;                 /* entries of x */
+    double *x;                  /* the state vector: the slave's numpy view */
+    Retired *retired;
+    LtiStep step[SHIMMY_LTI_STEPS];
+    size_t next;                /* the entry the next registration replaces */
+    double *work;               /* u, d, x+, y, step-end u: nu + nd + nx + ny + nu */
+    size_t *upos, *ypos;        /* input and output positions in real[] */
+    fmi2ValueReference *dvr;    /* the derivatives read: value reference, order */
+    fmi2Integer *dord;
+    long end_k, end_m, end_d1, end_d2; /* the step-end input rule (see below); -1 none */
+    int sequential;             /* sum order: see lti_row */
+    unsigned long long steps, refreshes; /* done in C (shimmy_fmu_lti_stats) */
+} Lti;
+
 typedef struct Inst {
     fmi2Component c;            /* pythonfmu's component: what the host holds */
     fmi2CallbackFunctions cb;   /* the host's callbacks, completed (see fmi2Instantiate) */
@@ -605,6 +646,8 @@ typedef struct Inst {
     double *real;               /* Real values, by position in VARS */
     int *ints;                  /* Integer and Boolean (0/1) values, by position in VARS */
     int flags[N_FLAGS];
+    double time;                /* end of the last step [s] (the slave's view; NaN: none) */
+    Lti lti;
     struct Inst *next;
 } Inst;
 
@@ -961,6 +1004,358 @@ static fmi2Status set_boolean_here(Inst *in, const fmi2ValueReference vr[], size
 #define set_boolean_here(in, vr, n, v) fmi2Error
 #endif
 
+/* ---- LTI fast path ---------------------------------------------------
+ * A slave that is linear time-invariant for a step size h (the Suspension's
+ * zero-order-hold step, the Steering's step with input derivatives)
+ * registers its discrete matrices (shimmy_fmu_lti_set, row-major) after a
+ * step of that h done in Python:
+ *     x+ = phi x + gam u + gd d      (u: inputs, d: input derivatives)
+ *     y  = cm x + dm u               (outputs after a set, and after a step
+ *                                     with x = x+ and the step-end inputs)
+ * The step-end rule: the outputs right after a step may use, for one input
+ * k, its value at the step end from the rate input m and the derivatives
+ * d1, d2 of that rate, u_k + h (u_m + h (d1 / 2 + h d2 / 6)), until inputs
+ * are set (the Steering: the column angle).  The state
+ * vector lives here (shimmy_fmu_lti_state; the slave views it as numpy)
+ * and so does the time at the end of the last step (shimmy_fmu_lti_time),
+ * so a step done here is what the slave sees afterwards (state get/set,
+ * serialization, rollback).  Then fmi2DoStep with a registered h (exactly)
+ * and the refresh of stale outputs before a get run here, without entering
+ * Python.  Every other case goes to the slave, which does the step or
+ * reports the error with its message: another h, a time that does not
+ * continue the last step (the slave's TIME_RTOL), fmi2Terminate done, and a
+ * result that is not finite (the slave then fails the step and keeps the
+ * state).  The slave turns the path off (shimmy_fmu_lti_off) whenever its
+ * matrices may change (its setup), and the bind of a new slave (fmi2Reset)
+ * turns it off too. */
+#define SHIMMY_TIME_RTOL 1e-9 /* slave.TIME_RTOL */
+
+static void lti_clear(Lti *L) {
+    L->on = 0;
+    for (size_t k = 0; k < SHIMMY_LTI_STEPS; k++) {
+        free(L->step[k].mem);
+        memset(&L->step[k], 0, sizeof L->step[k]);
+    }
+    L->next = 0;
+}
+
+static void lti_off(Inst *in) { lti_clear(&in->lti); }
+
+static void lti_free(Inst *in) {
+    Lti *L = &in->lti;
+    lti_off(in);
+    free(L->x);
+    free(L->work);
+    free(L->upos);
+    free(L->ypos);
+    free(L->dvr);
+    free(L->dord);
+    for (Retired *r = L->retired; r;) {
+        Retired *next = r->next;
+        free(r->p);
+        free(r);
+        r = next;
+    }
+    memset(L, 0, sizeof *L);
+}
+
+/* The state buffer for nx states of the instance whose call runs (the slave
+ * views it as numpy), or NULL.  A smaller buffer is reused; a replaced one
+ * stays allocated until fmi2FreeInstance (a view of it may still exist).
+ * The fast path is off until the next shimmy_fmu_lti_set. */
+__attribute__((visibility("default"))) double *shimmy_fmu_lti_state(size_t nx)
+{
+    Inst *in = g_call;
+    if (!in || nx == 0) return NULL;
+    Lti *L = &in->lti;
+    lti_off(in);
+    if (nx > L->cap) {
+        double *x = calloc(nx, sizeof *x);
+        Retired *r = L->x ? malloc(sizeof *r) : NULL;
+        if (!x || (L->x && !r)) {
+            free(x);
+            free(r);
+            return NULL;
+        }
+        if (r) {
+            r->p = L->x;
+            r->next = L->retired;
+            L->retired = r;
+        }
+        L->x = x;
+        L->cap = nx;
+    }
+    L->nx = nx;
+    return L->x;
+}
+
+/* The instance's time at the end of its last step [s] (NaN: none yet). */
+__attribute__((visibility("default"))) double *shimmy_fmu_lti_time(void)
+{
+    return g_call ? &g_call->time : NULL;
+}
+
+__attribute__((visibility("default"))) void shimmy_fmu_lti_off(void)
+{
+    if (g_call) lti_off(g_call);
+}
+
+static LtiStep *lti_find(Lti *L, double h) {
+    if (!L->on) return NULL;
+    for (size_t k = 0; k < SHIMMY_LTI_STEPS; k++)
+        if (L->step[k].h == h && h > 0.0) return &L->step[k];
+    return NULL;
+}
+
+/* 1 if the step for h [s] is registered. */
+__attribute__((visibility("default"))) int shimmy_fmu_lti_has(double h)
+{
+    return g_call && lti_find(&g_call->lti, h) != NULL;
+}
+
+/* Steps and refreshes done in C for instance c (tests): 1, or 0. */
+__attribute__((visibility("default"))) int shimmy_fmu_lti_stats(fmi2Component c,
+                                                               unsigned long long out[2])
+{
+    Inst *in = ready() && c ? inst_find(c) : NULL;
+    if (!in || !out) return 0;
+    out[0] = in->lti.steps;
+    out[1] = in->lti.refreshes;
+    return 1;
+}
+
+#ifdef SHIMMY_VARIABLES
+static int lti_pos_ok(const long *pos, size_t n, char causality) {
+    for (size_t i = 0; i < n; i++)
+        if (pos[i] < 0 || (size_t)pos[i] >= N_VARS || VARS[pos[i]].type != 'R' ||
+            VARS[pos[i]].causality != causality)
+            return 0;
+    return 1;
+}
+
+/* The sizes and index maps of a registration; a change drops the steps
+ * registered before (they were for other variables).  0: out of memory. */
+static int lti_maps(Lti *L, size_t nu, size_t ny, size_t nd, const long *upos,
+                    const long *ypos, const unsigned int *dvr, const int *dord) {
+    if (L->on && L->nu == nu && L->ny == ny && L->nd == nd) {
+        int same = 1;
+        for (size_t i = 0; i < nu; i++) same &= L->upos[i] == (size_t)upos[i];
+        for (size_t i = 0; i < ny; i++) same &= L->ypos[i] == (size_t)ypos[i];
+        for (size_t i = 0; i < nd; i++) same &= L->dvr[i] == dvr[i] && L->dord[i] == dord[i];
+        if (same) return 1;
+    }
+    lti_clear(L);
+    double *work = malloc((2 * nu + nd + L->nx + ny + 1) * sizeof *work);
+    size_t *up = malloc((nu + 1) * sizeof *up), *yp = malloc((ny + 1) * sizeof *yp);
+    fmi2ValueReference *dv = malloc((nd + 1) * sizeof *dv);
+    fmi2Integer *dor = malloc((nd + 1) * sizeof *dor);
+    if (!work || !up || !yp || !dv || !dor) {
+        free(work), free(up), free(yp), free(dv), free(dor);
+        return 0;
+    }
+    for (size_t i = 0; i < nu; i++) up[i] = (size_t)upos[i];
+    for (size_t i = 0; i < ny; i++) yp[i] = (size_t)ypos[i];
+    for (size_t i = 0; i < nd; i++) dv[i] = dvr[i], dor[i] = dord[i];
+    free(L->work), free(L->upos), free(L->ypos), free(L->dvr), free(L->dord);
+    L->work = work, L->upos = up, L->ypos = yp, L->dvr = dv, L->dord = dor;
+    L->nu = nu, L->ny = ny, L->nd = nd;
+    return 1;
+}
+
+/* Register the discrete step for h [s] (see above): 1, or 0 and the fast
+ * path off (sizes that do not match the state buffer, positions that are
+ * not Real inputs/outputs, derivatives of something that is not an input,
+ * out of memory). */
+__attribute__((visibility("default"))) int shimmy_fmu_lti_set(
+    double h, size_t nx, size_t nu, size_t ny, size_t nd, const double *phi,
+    const double *gam, const double *gd, const double *cm, const double *dm,
+    const long *upos, const long *ypos, const unsigned int *dvr, const int *dord,
+    const long *end, int sequential)
+{
+    Inst *in = g_call;
+    if (!in) return 0;
+    Lti *L = &in->lti;
+    int valid = h > 0.0 && isfinite(h) && nx > 0 && nx == L->nx && L->x && in->bound &&
+                lti_pos_ok(upos, nu, 'i') && lti_pos_ok(ypos, ny, 'o');
+    for (size_t i = 0; valid && i < nd; i++) {
+        const VarInfo *v = var_find(dvr[i]);
+        valid = v && v->type == 'R' && v->causality == 'i' && dord[i] >= 1;
+    }
+    /* end = {k, m, d1, d2}: inputs k, m and derivative columns, or -1 */
+    valid = valid && end[0] >= -1 && end[0] < (long)nu && end[1] >= -1 && end[1] < (long)nu &&
+            (end[0] < 0) == (end[1] < 0) && end[2] >= -1 && end[2] < (long)nd &&
+            end[3] >= -1 && end[3] < (long)nd;
+    if (!valid || !lti_maps(L, nu, ny, nd, upos, ypos, dvr, dord)) {
+        lti_off(in);
+        return 0;
+    }
+    size_t sizes[5] = {nx * nx, nx * nu, nx * nd, ny * nx, ny * nu};
+    const double *src[5] = {phi, gam, gd, cm, dm};
+    size_t total = 0;
+    for (int k = 0; k < 5; k++) total += sizes[k];
+    double *mem = malloc((total + 1) * sizeof *mem);
+    if (!mem) {
+        lti_off(in);
+        return 0;
+    }
+    LtiStep *e = lti_find(L, h);
+    if (!e) {
+        e = &L->step[L->next];
+        L->next = (L->next + 1) % SHIMMY_LTI_STEPS;
+    }
+    free(e->mem);
+    e->mem = mem;
+    const double **blocks[5] = {&e->phi, &e->gam, &e->gd, &e->cm, &e->dm};
+    for (int k = 0; k < 5; k++) {
+        if (sizes[k]) memcpy(mem, src[k], sizes[k] * sizeof *mem);
+        *blocks[k] = mem;
+        mem += sizes[k];
+    }
+    e->h = h;
+    L->end_k = end[0], L->end_m = end[1], L->end_d1 = end[2], L->end_d2 = end[3];
+    L->sequential = sequential;
+    L->on = 1;
+    return 1;
+}
+
+/* sum_j a[j] b[j] in long double (x86-64: a 64-bit mantissa), rounded
+ * once: outputs such as a tie-rod force are small differences of large
+ * terms, and a plain double sum would add more round-off than numpy's
+ * blocked sums (both cost about the same: one accumulator's latency). */
+static double dotl(const double *a, const double *b, size_t n) {
+    long double s = 0.0L;
+    for (size_t j = 0; j < n; j++) s += (long double)a[j] * b[j];
+    return (double)s;
+}
+
+/* One row r = [a | b | c] times [x | u | d], in the order of the slave's
+ * Python code: "sequential" is a plain left-to-right double sum over all
+ * terms (the Steering's scalar expressions: bit for bit the same), else
+ * each block is one mat-vec (dotl) and the blocks are added as numpy's
+ * A @ x + B @ u + ... (the Suspension: equal to round-off). */
+static double lti_row(const Lti *L, const double *a, const double *x, size_t nx,
+                      const double *b, const double *u, size_t nu, const double *c,
+                      const double *d, size_t nd) {
+    if (L->sequential) {
+        double s = nx ? a[0] * x[0] : 0.0; /* not 0.0 + a0 x0: keeps the sign of a zero */
+        for (size_t j = 1; j < nx; j++) s += a[j] * x[j];
+        for (size_t j = 0; j < nu; j++) s += b[j] * u[j];
+        for (size_t j = 0; j < nd; j++) s += c[j] * d[j];
+        return s;
+    }
+    double s = dotl(a, x, nx);
+    if (nu) s += dotl(b, u, nu);
+    if (nd) s += dotl(c, d, nd);
+    return s;
+}
+
+static int all_finite(const double *v, size_t n) {
+    for (size_t i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* y = cm x + dm u into y; 1 if every entry is finite. */
+static int lti_outputs(const Lti *L, const LtiStep *e, const double *x, const double *u,
+                       double *y) {
+    for (size_t i = 0; i < L->ny; i++)
+        y[i] = lti_row(L, e->cm + i * L->nx, x, L->nx, e->dm + i * L->nu, u, L->nu, NULL, NULL,
+                       0);
+    return all_finite(y, L->ny);
+}
+
+static void lti_commit(Inst *in, const double *y) {
+    const Lti *L = &in->lti;
+    for (size_t i = 0; i < L->ny; i++) in->real[L->ypos[i]] = y[i];
+    in->flags[FLAG_STALE] = 0;
+}
+
+/* fmi2DoStep(t, h) here: 1 done, 0 the slave must do it (see above). */
+static int lti_step(Inst *in, double t, double h, const DerTable *dt) {
+    Lti *L = &in->lti;
+    if (!in->bound || in->flags[FLAG_TERMINATED]) return 0;
+    const LtiStep *e = lti_find(L, h);
+    if (!e) return 0;
+    double t0 = in->time;
+    if (!(fabs(t - t0) <= SHIMMY_TIME_RTOL * fmax(1.0, fabs(t0)))) return 0; /* NaN too */
+    size_t nx = L->nx, nu = L->nu, nd = L->nd;
+    double *u = L->work, *d = u + nu, *xn = d + nd, *y = xn + nx;
+    for (size_t i = 0; i < nu; i++) u[i] = in->real[L->upos[i]];
+    for (size_t i = 0; i < nd; i++) { /* as TableSlave.input_derivative: 0 if not set */
+        d[i] = 0.0;
+        for (size_t k = 0; dt && k < dt->n; k++)
+            if (dt->vr[k] == L->dvr[i] && dt->order[k] == L->dord[i]) d[i] = dt->value[k];
+    }
+    for (size_t i = 0; i < nx; i++)
+        xn[i] = lti_row(L, e->phi + i * nx, L->x, nx, e->gam + i * nu, u, nu, e->gd + i * nd,
+                        d, nd);
+    double *ue = y + L->ny; /* the inputs the outputs after the step use */
+    memcpy(ue, u, nu * sizeof *u);
+    if (L->end_k >= 0) { /* as the slave: y + h * (v + h * (a / 2.0 + h * j / 6.0)) */
+        double d1 = L->end_d1 >= 0 ? d[L->end_d1] : 0.0, d2 = L->end_d2 >= 0 ? d[L->end_d2] : 0.0;
+        ue[L->end_k] = u[L->end_k] + h * (u[L->end_m] + h * (d1 / 2.0 + h * d2 / 6.0));
+    }
+    if (!all_finite(xn, nx) || !lti_outputs(L, e, xn, ue, y)) return 0;
+    memcpy(L->x, xn, nx * sizeof *xn);
+    lti_commit(in, y);
+    in->time = t + h;
+    L->steps++;
+    return 1;
+}
+
+/* The outputs from the inputs set (FLAG_STALE) here: 1 done, 0 the slave
+ * must (not registered, terminated, not finite: its error).  cm and dm do
+ * not depend on the step size: any registered step has them. */
+static int lti_refresh(Inst *in) {
+    Lti *L = &in->lti;
+    if (!L->on || !in->bound || in->flags[FLAG_TERMINATED]) return 0;
+    const LtiStep *e = NULL;
+    for (size_t k = 0; k < SHIMMY_LTI_STEPS && !e; k++)
+        if (L->step[k].h > 0.0) e = &L->step[k];
+    if (!e) return 0;
+    double *u = L->work, *y = u + L->nu + L->nd + L->nx;
+    for (size_t i = 0; i < L->nu; i++) u[i] = in->real[L->upos[i]];
+    if (!lti_outputs(L, e, L->x, u, y)) return 0;
+    lti_commit(in, y);
+    L->refreshes++;
+    return 1;
+}
+/* The step the slave's fmi2DoStep runs, done here (the slave, after its
+ * checks, for a step size it has just registered: every step of an LTI
+ * slave is then C's arithmetic, the first one of each size too, in every
+ * host).  1 done, 0 the slave does it (not finite: its error). */
+__attribute__((visibility("default"))) int shimmy_fmu_lti_step(double t, double h)
+{
+    Inst *in = g_call;
+    if (!in) return 0;
+    unsigned long long n = in->lti.steps;
+    int done = lti_step(in, t, h, g_step_ders);
+    in->lti.steps = n; /* counts the steps that did not enter Python */
+    return done;
+}
+#else
+__attribute__((visibility("default"))) int shimmy_fmu_lti_step(double t, double h) {
+    (void)t, (void)h;
+    return 0;
+}
+__attribute__((visibility("default"))) int shimmy_fmu_lti_set(
+    double h, size_t nx, size_t nu, size_t ny, size_t nd, const double *phi,
+    const double *gam, const double *gd, const double *cm, const double *dm,
+    const long *upos, const long *ypos, const unsigned int *dvr, const int *dord,
+    const long *end, int sequential)
+{
+    (void)h, (void)nx, (void)nu, (void)ny, (void)nd, (void)phi, (void)gam, (void)gd;
+    (void)cm, (void)dm, (void)upos, (void)ypos, (void)dvr, (void)dord, (void)end;
+    (void)sequential;
+    return 0;
+}
+static int lti_step(Inst *in, double t, double h, const DerTable *dt) {
+    (void)in, (void)t, (void)h, (void)dt;
+    return 0;
+}
+static int lti_refresh(Inst *in) { (void)in; return 0; }
+#endif
+
 /* The slave's view of its instance's values: called by the slave's
  * constructor during fmi2Instantiate or fmi2Reset (this thread's g_call).
  * 1 and the arrays, or 0 (no variable table: the slave keeps its own). */
@@ -978,6 +1373,7 @@ __attribute__((visibility("default"))) int shimmy_fmu_bind(double **real, int **
     *ints = in->ints;
     *flags = in->flags;
     memset(in->flags, 0, sizeof in->flags);
+    lti_off(in); /* a new slave (fmi2Reset) registers its own step */
     in->bound = 1;
     return 1;
 }
@@ -1135,6 +1531,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     }
     in->cb = cb;
     snprintf(in->name, sizeof in->name, "%s", iname);
+    in->time = NAN;
 #ifdef SHIMMY_VARIABLES
     in->real = calloc(N_VARS, sizeof *in->real);
     in->ints = calloc(N_VARS, sizeof *in->ints);
@@ -1179,6 +1576,7 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c) {
     if (!in->dead) F.FreeInstance(c);
     free(in->real);
     free(in->ints);
+    lti_free(in);
     free(in);
     if (g_we_initialized) { /* nobody finalizes our interpreter: flush its output now */
         int gil = P.GILStateEnsure();
@@ -1229,6 +1627,7 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
         Inst *in = enter(c, "fmi2Get" #T); \
         if (!in || !F.Get##T) return fmi2Error; \
         if (check_vrs(in, "fmi2Get" #T, vr, n, v, letter, 0)) return fmi2Error; \
+        if (in->bound && in->flags[FLAG_STALE]) lti_refresh(in); \
         if (GET_HERE(in)) { \
             for (size_t i = 0; i < n; i++) { \
                 size_t k = var_pos(vr[i]); \
@@ -1492,6 +1891,10 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h,
     Inst *in = enter(c, "fmi2DoStep");
     if (!in || !F.DoStep) return fmi2Error;
     DerTable *d = __atomic_load_n(&g_ders, __ATOMIC_ACQUIRE) ? der_table(c, 0) : NULL;
+    if (lti_step(in, t, h, d)) {
+        if (d) d->n = 0; /* consumed by this step */
+        return fmi2OK;
+    }
     begin(in);
     g_step_ders = d;
     fmi2Status st = F.DoStep(c, t, h, noSetPrior);
