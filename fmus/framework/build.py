@@ -34,11 +34,13 @@ import dataclasses
 import hashlib
 import importlib
 import json
+import math
 import shutil
 import sys
 import tempfile
 import uuid
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from xml.dom.minidom import parseString
@@ -77,17 +79,17 @@ class FmuSpec:
     folder: str
 
     @property
-    def package(self):
+    def package(self) -> str:
         """Prefix of the shipped package name; a build appends its content
         hash (``shimmy_fmu_<folder>_<hash>``, see :func:`build_fmu`)."""
         return f"shimmy_fmu_{self.folder}"
 
-    def slave_class(self):
+    def slave_class(self) -> type:
         """The pythonfmu slave class (imports pythonfmu)."""
         mod = importlib.import_module(f"fmus.{self.folder}.fmu")
         return getattr(mod, self.model)
 
-    def variables(self):
+    def variables(self) -> Sequence:
         """The FMU's variable table from ``fmus/<folder>/interface.py``,
         without importing the slave class or pythonfmu."""
         return importlib.import_module(f"fmus.{self.folder}.interface").VARIABLES
@@ -245,8 +247,71 @@ def _fmt_start(var):
     return repr(float(var.start))
 
 
-def model_description_xml(old_xml: bytes, variables, dependencies,
-                          interpolate_inputs=False, guid=None) -> bytes:
+def _unit_definitions(root: ET.Element, variables) -> None:
+    """Append ``UnitDefinitions`` with every unit a Real variable uses."""
+    units_used = sorted({v.unit for v in variables if v.kind == "Real"})
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for u in units_used:
+        factor, offset, base = UNITS[u]
+        el = ET.SubElement(ud, "Unit", name=u)
+        attrs = {k: str(e) for k, e in base.items()}
+        if factor != 1.0:
+            attrs["factor"] = repr(factor)
+        if offset != 0.0:
+            attrs["offset"] = repr(offset)
+        ET.SubElement(el, "BaseUnit", attrs)
+
+
+def _scalar_variable(mv: ET.Element, i: int, v) -> None:
+    """Append the ``ScalarVariable`` of variable ``v`` (value reference ``i``)."""
+    attrs = {"name": v.name, "valueReference": str(i), "description": v.description,
+             "causality": v.causality, "variability": v.fmi_variability}
+    if v.causality in ("parameter", "input"):
+        pass  # initial defaults to exact (parameter) / none (input)
+    elif v.causality == "output":
+        attrs["initial"] = "calculated"
+    else:
+        attrs["initial"] = "exact"
+    sv = ET.SubElement(mv, "ScalarVariable", attrs)
+    t = {}
+    if v.causality != "output":
+        t["start"] = _fmt_start(v)
+    if v.kind == "Real":
+        t = {"unit": v.unit, **t}
+    if v.kind in ("Real", "Integer"):
+        if math.isfinite(v.min):
+            t["min"] = repr(float(v.min)) if v.kind == "Real" else str(int(v.min))
+        if math.isfinite(v.max):
+            t["max"] = repr(float(v.max)) if v.kind == "Real" else str(int(v.max))
+    ET.SubElement(sv, v.kind, t)
+    if v.evaluation_point is not None:
+        tool = ET.SubElement(ET.SubElement(sv, "Annotations"), "Tool", name=ANNOTATION_TOOL)
+        ET.SubElement(tool, "HeldInput", evaluationPoint=repr(float(v.evaluation_point)))
+
+
+def _model_structure(root: ET.Element, variables, dependencies: dict) -> None:
+    """Append ``ModelStructure``: ``Outputs`` with their direct-feedthrough
+    dependencies and ``InitialUnknowns``; indices are 1-based positions."""
+    index = {v.name: i + 1 for i, v in enumerate(variables)}
+    ms = ET.SubElement(root, "ModelStructure")
+    outs = [v for v in variables if v.causality == "output"]
+    if outs:
+        on = ET.SubElement(ms, "Outputs")
+        for v in outs:
+            deps = dependencies.get(v.name, [])
+            for d in deps:
+                if d not in index:
+                    raise BuildError(f"output {v.name}: dependency {d!r} is not a variable")
+            ET.SubElement(on, "Unknown", index=str(index[v.name]),
+                          dependencies=" ".join(str(index[d]) for d in deps))
+        iu = ET.SubElement(ms, "InitialUnknowns")
+        for v in outs:
+            # No dependencies attribute: may depend on every known (safe).
+            ET.SubElement(iu, "Unknown", index=str(index[v.name]))
+
+
+def model_description_xml(old_xml: bytes, variables: Sequence, dependencies: dict,
+                          interpolate_inputs: bool = False, guid: str | None = None) -> bytes:
     """Complete pythonfmu's modelDescription from the variable table.
 
     Parameters
@@ -280,68 +345,19 @@ def model_description_xml(old_xml: bytes, variables, dependencies,
         if interpolate_inputs:
             cs.set("canInterpolateInputs", "true")
         root.append(cs)
-    units_used = sorted({v.unit for v in variables if v.kind == "Real"})
-    ud = ET.SubElement(root, "UnitDefinitions")
-    for u in units_used:
-        factor, offset, base = UNITS[u]
-        el = ET.SubElement(ud, "Unit", name=u)
-        attrs = {k: str(e) for k, e in base.items()}
-        if factor != 1.0:
-            attrs["factor"] = repr(factor)
-        if offset != 0.0:
-            attrs["offset"] = repr(offset)
-        ET.SubElement(el, "BaseUnit", attrs)
+    _unit_definitions(root, variables)
     root.append(_log_categories(old.find("LogCategories")))
     node = old.find("DefaultExperiment")
     if node is not None:
         root.append(node)
     mv = ET.SubElement(root, "ModelVariables")
-    index = {}
     for i, v in enumerate(variables):
-        index[v.name] = i + 1
-        attrs = {"name": v.name, "valueReference": str(i), "description": v.description,
-                 "causality": v.causality, "variability": v.fmi_variability}
-        if v.causality in ("parameter", "input"):
-            pass  # initial defaults to exact (parameter) / none (input)
-        elif v.causality == "output":
-            attrs["initial"] = "calculated"
-        else:
-            attrs["initial"] = "exact"
-        sv = ET.SubElement(mv, "ScalarVariable", attrs)
-        t = {}
-        if v.causality != "output":
-            t["start"] = _fmt_start(v)
-        if v.kind == "Real":
-            t = {"unit": v.unit, **t}
-        if v.kind in ("Real", "Integer"):
-            import math
-            if math.isfinite(v.min):
-                t["min"] = repr(float(v.min)) if v.kind == "Real" else str(int(v.min))
-            if math.isfinite(v.max):
-                t["max"] = repr(float(v.max)) if v.kind == "Real" else str(int(v.max))
-        ET.SubElement(sv, v.kind, t)
-        if v.evaluation_point is not None:
-            tool = ET.SubElement(ET.SubElement(sv, "Annotations"), "Tool", name=ANNOTATION_TOOL)
-            ET.SubElement(tool, "HeldInput", evaluationPoint=repr(float(v.evaluation_point)))
-    ms = ET.SubElement(root, "ModelStructure")
-    outs = [v for v in variables if v.causality == "output"]
-    if outs:
-        on = ET.SubElement(ms, "Outputs")
-        for v in outs:
-            deps = dependencies.get(v.name, [])
-            for d in deps:
-                if d not in index:
-                    raise BuildError(f"output {v.name}: dependency {d!r} is not a variable")
-            ET.SubElement(on, "Unknown", index=str(index[v.name]),
-                          dependencies=" ".join(str(index[d]) for d in deps))
-        iu = ET.SubElement(ms, "InitialUnknowns")
-        for v in outs:
-            # No dependencies attribute: may depend on every known (safe).
-            ET.SubElement(iu, "Unknown", index=str(index[v.name]))
+        _scalar_variable(mv, i, v)
+    _model_structure(root, variables, dependencies)
     return parseString(ET.tostring(root, "utf-8")).toprettyxml(indent="  ", encoding="UTF-8")
 
 
-def shipped_package(fmu_path) -> str:
+def shipped_package(fmu_path: str | Path) -> str:
     """Name of the Python package a built FMU ships (``shimmy_fmu_<folder>_<hash>``).
 
     Raises
@@ -359,7 +375,7 @@ def shipped_package(fmu_path) -> str:
     return module[:-len("_slave")]
 
 
-def build_environment(fmu_path) -> dict:
+def build_environment(fmu_path: str | Path) -> dict:
     """The building interpreter and baked paths recorded in a built FMU
     (:func:`.native_build.baked_environment` of its build).
 
@@ -433,7 +449,89 @@ _BUILD_OPTIONS = dict(needsExecutionTool="false", canGetAndSetFMUstate="true",
                       canSerializeFMUstate="true")
 
 
-def build_fmu(model: str, out_dir, native_loader=True, start_values=None) -> Path:
+def _checked_starts(model: str, cls, start_values: dict | None) -> dict:
+    """Start values checked against the variable table (parameters only)."""
+    starts = {}
+    table = {v.name: v for v in cls.VARIABLES}
+    for name, value in (start_values or {}).items():
+        if name not in table or table[name].causality != "parameter":
+            raise BuildError(f"{model}: start value for {name!r}, which is not a parameter")
+        starts[name] = table[name].check(value)
+    return starts
+
+
+def _pythonfmu_entries(spec: FmuSpec, package: str, starts: dict, td: Path) -> tuple[Path, dict]:
+    """Stage the package in ``td``, build it with pythonfmu and return the
+    raw FMU's path and its zip entries (name -> bytes), Linux binaries only."""
+    from pythonfmu.builder import FmuBuilder
+
+    model = spec.model
+    stage = td / "stage"
+    stage.mkdir()
+    script, pkg = _stage(spec, stage, package)
+    if starts:
+        (pkg / START_VALUES).write_text(json.dumps(starts, indent=1, sort_keys=True))
+    raw = td / f"{model}.fmu"
+    try:
+        FmuBuilder.build_FMU(script, dest=raw, project_files=[pkg], **_BUILD_OPTIONS)
+    except Exception as exc:  # noqa: BLE001 - report which FMU failed
+        raise BuildError(f"pythonfmu could not build {model}: {exc}") from exc
+    finally:
+        sys.path[:] = [p for p in sys.path if not p.startswith(str(stage))]
+        for name in [m for m in sys.modules if m.startswith(package)
+                     or m == script.stem]:
+            del sys.modules[name]
+    with zipfile.ZipFile(raw) as z:
+        entries = {name: z.read(name) for name in z.namelist()}
+    # pythonfmu's Windows DLL has no input derivatives and turns every
+    # bad value into fmi2Fatal; only binaries we stand behind are shipped.
+    for name in [n for n in entries if n.startswith("binaries/")
+                 and not n.startswith(f"binaries/{LINUX_PLATFORM}/")]:
+        del entries[name]
+    return raw, entries
+
+
+def _add_documentation(entries: dict, spec: FmuSpec) -> None:
+    """Ship the FMU's README and the record of the building environment."""
+    readme = FMUS_DIR / spec.folder / "README.md"
+    if readme.exists():
+        entries["documentation/README.md"] = readme.read_bytes()
+    from .native_build import baked_environment
+    # Which interpreter and paths this FMU belongs to (the FMU cache
+    # refuses an FMU of another environment).
+    entries[BUILD_ENVIRONMENT] = json.dumps(baked_environment(), indent=1,
+                                            sort_keys=True).encode()
+
+
+def _complete_entries(entries: dict, raw: Path, model: str, variables: Sequence,
+                      deps: dict, interpolate: bool, native_loader: bool) -> None:
+    """Put the native loader (if asked) and the completed modelDescription,
+    carrying the content GUID, into ``entries``; the loader is compiled last
+    because the GUID is baked into it."""
+    md = entries["modelDescription.xml"]
+
+    def description(guid):
+        return model_description_xml(md, variables, deps, interpolate_inputs=interpolate,
+                                     guid=guid)
+
+    options = {"build": _BUILD_OPTIONS, "native_loader": bool(native_loader)}
+    loader = None
+    if native_loader:
+        from . import native_build
+        loader = native_build.LoaderBuild(raw, model, variables)
+        for name in loader.remove:
+            entries.pop(name, None)
+        entries.update(loader.files)
+        options["loader"] = loader.identity()
+    guid = _content_guid(entries, description(""), options,
+                         exclude=loader.compiled if loader else ())
+    entries["modelDescription.xml"] = description(guid)
+    if loader:
+        entries.update(loader.compile(guid))
+
+
+def build_fmu(model: str, out_dir: str | Path, native_loader: bool = True,
+              start_values: dict | None = None) -> Path:
     """Build ``<out_dir>/<model>.fmu``.
 
     Parameters
@@ -464,84 +562,32 @@ def build_fmu(model: str, out_dir, native_loader=True, start_values=None) -> Pat
     if model not in SPECS:
         raise BuildError(f"unknown FMU {model!r}: allowed {', '.join(SPECS)}")
     spec = SPECS[model]
-    from pythonfmu.builder import FmuBuilder
+    import pythonfmu.builder  # noqa: F401 - fail before any work when pythonfmu is missing
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     cls = spec.slave_class()
-    starts = {}
-    table = {v.name: v for v in cls.VARIABLES}
-    for name, value in (start_values or {}).items():
-        if name not in table or table[name].causality != "parameter":
-            raise BuildError(f"{model}: start value for {name!r}, which is not a parameter")
-        starts[name] = table[name].check(value)
+    starts = _checked_starts(model, cls, start_values)
     inst = cls(instance_name="build")
     inst.values.update(starts)
     inst._do_setup({n: inst.values[n] for n in inst.parameters})
     deps = inst.output_dependencies()
     package = _package_name(spec, starts)
     with tempfile.TemporaryDirectory(prefix=f"shimmy_build_{spec.folder}_") as td:
-        td = Path(td)
-        stage = td / "stage"
-        stage.mkdir()
-        script, pkg = _stage(spec, stage, package)
-        if starts:
-            (pkg / START_VALUES).write_text(json.dumps(starts, indent=1, sort_keys=True))
-        raw = td / f"{model}.fmu"
-        try:
-            FmuBuilder.build_FMU(script, dest=raw, project_files=[pkg], **_BUILD_OPTIONS)
-        except Exception as exc:  # noqa: BLE001 - report which FMU failed
-            raise BuildError(f"pythonfmu could not build {model}: {exc}") from exc
-        finally:
-            sys.path[:] = [p for p in sys.path if not p.startswith(str(stage))]
-            for name in [m for m in sys.modules if m.startswith(package)
-                         or m == script.stem]:
-                del sys.modules[name]
-        with zipfile.ZipFile(raw) as z:
-            entries = {name: z.read(name) for name in z.namelist()}
-        # pythonfmu's Windows DLL has no input derivatives and turns every
-        # bad value into fmi2Fatal; only binaries we stand behind are shipped.
-        for name in [n for n in entries if n.startswith("binaries/")
-                     and not n.startswith(f"binaries/{LINUX_PLATFORM}/")]:
-            del entries[name]
-        md = entries["modelDescription.xml"]
+        raw, entries = _pythonfmu_entries(spec, package, starts, Path(td))
         variables = [dataclasses.replace(v, start=starts[v.name]) if v.name in starts else v
                      for v in cls.VARIABLES]
-        interpolate = cls.INTERPOLATE_INPUTS and native_loader
-
-        def description(guid):
-            return model_description_xml(md, variables, deps, interpolate_inputs=interpolate,
-                                         guid=guid)
-
-        readme = FMUS_DIR / spec.folder / "README.md"
-        if readme.exists():
-            entries["documentation/README.md"] = readme.read_bytes()
-        from .native_build import baked_environment
-        # Which interpreter and paths this FMU belongs to (the FMU cache
-        # refuses an FMU of another environment).
-        entries[BUILD_ENVIRONMENT] = json.dumps(baked_environment(), indent=1,
-                                                sort_keys=True).encode()
-        options = {"build": _BUILD_OPTIONS, "native_loader": bool(native_loader)}
-        loader = None
-        if native_loader:
-            from . import native_build
-            loader = native_build.LoaderBuild(raw, model, variables)
-            for name in loader.remove:
-                entries.pop(name, None)
-            entries.update(loader.files)
-            options["loader"] = loader.identity()
-        guid = _content_guid(entries, description(""), options,
-                             exclude=loader.compiled if loader else ())
-        entries["modelDescription.xml"] = description(guid)
-        if loader:
-            entries.update(loader.compile(guid))
+        _add_documentation(entries, spec)
+        _complete_entries(entries, raw, model, variables, deps,
+                          cls.INTERPOLATE_INPUTS and native_loader, native_loader)
         _write_zip(raw, entries)
         final = out_dir / f"{model}.fmu"
         atomic_write(final, lambda tmp: shutil.copyfile(raw, tmp), ".fmu")
     return final
 
 
-def build_all(out_dir, models=None, native_loader=True, start_values=None):
+def build_all(out_dir: str | Path, models: Sequence[str] | None = None,
+              native_loader: bool = True, start_values: dict | None = None) -> list[Path]:
     """Build every FMU (or ``models``) into ``out_dir``; returns the paths.
     ``start_values``: model -> (name -> value)."""
     return [build_fmu(m, out_dir, native_loader, (start_values or {}).get(m))
