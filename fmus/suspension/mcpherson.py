@@ -53,10 +53,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .multibody import (AxialSpring, Body, Bushing, ContactSpring, Fixed,
-                        Model, MultibodyError, PointLoad, Spherical,
-                        StrutMount, Translational, Universal)
+from .multibody import (Assembly, AxialSpring, Body, Bushing, Configuration,
+                        ContactSpring, Equilibrium, Fixed, Model, MultibodyError,
+                        PointLoad, Spherical, StrutMount, Translational, Universal)
 from .vehicle import VehicleError, default_vehicle, get
 
 __all__ = ["SIDES", "CONDITIONS", "LINEARIZATIONS", "STRUT_MOUNTS", "Suspension",
@@ -72,7 +73,7 @@ _SIGN = {"left": 1.0, "right": -1.0}
 _KNUCKLE_PARTS = ("spindle", "upright", "strut", "wheel", "tire")
 
 
-def mirror(p, side):
+def mirror(p: ArrayLike, side: str) -> np.ndarray:
     """Left-side point mirrored to ``side`` (y -> -y on the right)."""
     p = np.asarray(p, dtype=float).copy()
     p[1] *= _SIGN[side]
@@ -137,7 +138,8 @@ class Suspension:
         The solved equilibrium (``linearization="equilibrium"`` only).
     """
 
-    def __init__(self, vehicle, condition, linearization="design", strut_mount="point"):
+    def __init__(self, vehicle: dict, condition: str, linearization: str = "design",
+                 strut_mount: str = "point"):
         self.vehicle, self.condition = vehicle, condition
         self.linearization = linearization
         self.strut_mount = strut_mount
@@ -147,7 +149,7 @@ class Suspension:
         self.operating_point = self.model.ref
         self.equilibrium = None
 
-    def static_loads(self):
+    def static_loads(self) -> list[PointLoad]:
         """Dead loads of the static wheel load: none standing (the contact
         spring carries it as preload), else ``tire.wheel_load_N`` upward
         at each contact patch [N]."""
@@ -157,13 +159,13 @@ class Suspension:
         return [PointLoad(self.sides[s].contact_patch, np.array([0.0, 0.0, W]))
                 for s in SIDES]
 
-    def solve_equilibrium(self):
+    def solve_equilibrium(self) -> Equilibrium:
         """Solve the static equilibrium and make it the operating point."""
         self.equilibrium = self.model.solve_equilibrium(self.static_loads())
         self.operating_point = self.equilibrium.cfg
         return self.equilibrium
 
-    def assemble(self):
+    def assemble(self) -> Assembly:
         """The linear model at the operating point: Eq. 4's ``K`` at the
         design position, the full tangent at the equilibrium."""
         if self.equilibrium is None:
@@ -171,24 +173,36 @@ class Suspension:
         return self.model.assemble(self.equilibrium.cfg, self.equilibrium.lam,
                                    self.static_loads())
 
-    def knuckle_displacement(self, side="left"):
+    def knuckle_displacement(self, side: str = "left") -> np.ndarray:
         """Knuckle cm displacement from the design position to the
         operating point [m] (global axes)."""
         k = self.sides[side].knuckle
         return self.operating_point.r[k] - self.model.ref.r[k]
 
     def _build(self):
+        """Add every body, joint and element to :attr:`model` and finalize it."""
         v, mdl = self.vehicle, self.model
         hp = {k[:-2]: np.asarray(x, float) for k, x in v["hardpoints"].items()}
-        eta_w = 1.0 / (2.0 * math.pi * v["damping"]["reference_frequency_hz"])
-
-        def bush(name, key, mi, mj, frame):
-            b = v["bushings"][key]
-            K = np.concatenate([b["translational_N_per_m"], b["rotational_Nm_per_rad"]])
-            return Bushing(name, mi, mj, K, b["loss_factor"] * eta_w * K, frame)
-
+        self._add_bodies()
+        r_loaded = self._loaded_radius()
         for side in SIDES:
             P = {k: mirror(x, side) for k, x in hp.items()}
+            self._add_side(side, P, r_loaded)
+        rack_pt = np.asarray(v["parts"]["rack"]["cm_m"], float)
+        if self.condition == "spmd":
+            mdl.add_joint(Fixed("rack_lock", mdl.marker("rack", rack_pt),
+                                mdl.marker("subframe", rack_pt)))
+        else:
+            mdl.add_joint(Translational("rack_guide", mdl.marker("rack", rack_pt),
+                                        mdl.marker("subframe", rack_pt), [0.0, 1.0, 0.0]))
+        self.rack, self.subframe = mdl.index["rack"], mdl.index["subframe"]
+        mdl.finalize()
+
+    def _add_bodies(self):
+        """Knuckle, lower arm and tie rod per side; rack and subframe shared
+        (which must lie on the mid-plane)."""
+        v, mdl = self.vehicle, self.model
+        for side in SIDES:
             m, cm, J = _composite([v["parts"][p] for p in _KNUCKLE_PARTS], side)
             mdl.add_body(Body(f"knuckle_{side}", m, J, cm))
             for part in ("lower_arm", "tie_rod"):
@@ -202,81 +216,105 @@ class Suspension:
                                    "must lie on the mid-plane (allowed y = 0)")
             mdl.add_body(Body(part, p["mass_kg"], np.diag(p["inertia_kgm2"]), p["cm_m"]))
 
-        t = v["tire"]
+    def _loaded_radius(self):
+        """Loaded tire radius [m]: unloaded radius less the static deflection."""
+        t = self.vehicle["tire"]
         r_loaded = t["unloaded_radius_m"] - t["wheel_load_N"] / t["vertical_stiffness_N_per_m"]
         if r_loaded <= 0:
             raise VehicleError("tire.wheel_load_N / tire.vertical_stiffness_N_per_m exceeds "
                                "tire.unloaded_radius_m: the loaded radius would be <= 0")
-        for side in SIDES:
-            P = {k: mirror(x, side) for k, x in hp.items()}
-            kn, la, tr = f"knuckle_{side}", f"lower_arm_{side}", f"tie_rod_{side}"
-            mk = mdl.marker
-            mdl.add_joint(Spherical(f"ball_joint_{side}", mk(la, P["lower_ball_joint"]),
-                                    mk(kn, P["lower_ball_joint"])))
-            mdl.add_joint(Spherical(f"tie_rod_outer_{side}", mk(tr, P["tie_rod_outer"]),
-                                    mk(kn, P["tie_rod_outer"])))
-            u = P["tie_rod_outer"] - P["tie_rod_inner"]
-            u /= np.linalg.norm(u)
-            z = np.array([0.0, 0.0, 1.0])
-            a_rack = z - (z @ u) * u
-            if np.linalg.norm(a_rack) < 0.05:  # within ~3 deg of vertical
-                raise VehicleError(
-                    "hardpoints.tie_rod_inner_m -> hardpoints.tie_rod_outer_m: the tie rod "
-                    f"is (nearly) vertical (direction {np.round(u, 3).tolist()}); the inner "
-                    "universal joint needs a tie rod at least 3 deg from vertical")
-            a_rack /= np.linalg.norm(a_rack)
-            mdl.add_joint(Universal(f"tie_rod_inner_{side}", mk(tr, P["tie_rod_inner"]),
-                                    mk("rack", P["tie_rod_inner"]), np.cross(u, a_rack), a_rack))
-            ag = P["lower_arm_rear_bush"] - P["lower_arm_front_bush"]
-            e1 = ag / np.linalg.norm(ag)
-            e2 = np.cross(z, e1)
-            e2 /= np.linalg.norm(e2)
-            fa = np.column_stack([e1, e2, np.cross(e1, e2)])  # x axial along A->G
-            mdl.add_element(bush(f"bush_A_{side}", "lower_arm_front",
-                                 mk("subframe", P["lower_arm_front_bush"]),
-                                 mk(la, P["lower_arm_front_bush"]), fa))
-            mdl.add_element(bush(f"bush_G_{side}", "lower_arm_rear",
-                                 mk("subframe", P["lower_arm_rear_bush"]),
-                                 mk(la, P["lower_arm_rear_bush"]), np.eye(3)))
-            strut = P["strut_top_mount"] - P["strut_lower_mount"]
-            top = bush(f"top_mount_{side}", "top_mount", mk(None, P["strut_top_mount"]),
-                       mk(kn, P["strut_top_mount"]), _frame(strut, np.array([0.0, 1.0, 0.0])))
-            if self.strut_mount == "rod":
-                top = StrutMount(top.name, top.mi, top.mj, top.K, top.C, top.frame, strut)
-            mdl.add_element(top)
-            mdl.add_element(AxialSpring(f"strut_spring_{side}", mk(None, P["strut_top_mount"]),
-                                        mk(kn, P["strut_lower_mount"]),
-                                        v["spring"]["rate_N_per_m"],
-                                        v["damper"]["damping_Ns_per_m"],
-                                        preload=-v["spring"]["preload_N"]))
-            for pos in ("front", "rear"):
-                mdl.add_element(bush(f"subframe_{pos}_{side}", f"subframe_{pos}",
-                                     mk(None, P[f"subframe_mount_{pos}"]),
-                                     mk("subframe", P[f"subframe_mount_{pos}"]), np.eye(3)))
-            patch = P["wheel_centre"] - np.array([0.0, 0.0, r_loaded])
-            if self.condition == "standing":
-                mdl.add_element(ContactSpring(
-                    f"tire_contact_{side}", mk(kn, patch),
-                    (t["longitudinal_stiffness_N_per_m"], t["lateral_stiffness_N_per_m"],
-                     t["vertical_stiffness_N_per_m"]),
-                    (0.0, 0.0, t["vertical_damping_Ns_per_m"]),
-                    (0.0, 0.0, t["wheel_load_N"])))
-            self.sides[side] = SideInfo(
-                mdl.index[kn], mdl.index[la], mdl.index[tr], mk(kn, P["wheel_centre"], "wc"),
-                mk(kn, patch, "patch"), mk(kn, P["lower_ball_joint"], "bj"),
-                mk(kn, P["strut_top_mount"], "top"), f"tie_rod_outer_{side}", u)
-        rack_pt = np.asarray(v["parts"]["rack"]["cm_m"], float)
-        if self.condition == "spmd":
-            mdl.add_joint(Fixed("rack_lock", mdl.marker("rack", rack_pt),
-                                mdl.marker("subframe", rack_pt)))
-        else:
-            mdl.add_joint(Translational("rack_guide", mdl.marker("rack", rack_pt),
-                                        mdl.marker("subframe", rack_pt), [0.0, 1.0, 0.0]))
-        self.rack, self.subframe = mdl.index["rack"], mdl.index["subframe"]
-        mdl.finalize()
+        return r_loaded
+
+    def _bush(self, name, key, mi, mj, frame):
+        """Bushing ``name`` from data set entry ``bushings.<key>``; its damping
+        is the loss factor's equivalent viscous rate at the reference
+        frequency, ``C = eta K / (2 pi f_ref)`` [N s/m, N m s/rad]."""
+        v = self.vehicle
+        eta_w = 1.0 / (2.0 * math.pi * v["damping"]["reference_frequency_hz"])
+        b = v["bushings"][key]
+        K = np.concatenate([b["translational_N_per_m"], b["rotational_Nm_per_rad"]])
+        return Bushing(name, mi, mj, K, b["loss_factor"] * eta_w * K, frame)
+
+    def _add_side(self, side, P, r_loaded):
+        """Joints and elements of one side (hardpoints ``P`` mirrored to it)
+        and its :class:`SideInfo`."""
+        mdl, mk = self.model, self.model.marker
+        kn, la = f"knuckle_{side}", f"lower_arm_{side}"
+        u = self._add_tie_rod(side, P)
+        ag = P["lower_arm_rear_bush"] - P["lower_arm_front_bush"]
+        e1 = ag / np.linalg.norm(ag)
+        e2 = np.cross(np.array([0.0, 0.0, 1.0]), e1)
+        e2 /= np.linalg.norm(e2)
+        fa = np.column_stack([e1, e2, np.cross(e1, e2)])  # x axial along A->G
+        mdl.add_element(self._bush(f"bush_A_{side}", "lower_arm_front",
+                                   mk("subframe", P["lower_arm_front_bush"]),
+                                   mk(la, P["lower_arm_front_bush"]), fa))
+        mdl.add_element(self._bush(f"bush_G_{side}", "lower_arm_rear",
+                                   mk("subframe", P["lower_arm_rear_bush"]),
+                                   mk(la, P["lower_arm_rear_bush"]), np.eye(3)))
+        self._add_strut(side, P)
+        for pos in ("front", "rear"):
+            mdl.add_element(self._bush(f"subframe_{pos}_{side}", f"subframe_{pos}",
+                                       mk(None, P[f"subframe_mount_{pos}"]),
+                                       mk("subframe", P[f"subframe_mount_{pos}"]), np.eye(3)))
+        patch = P["wheel_centre"] - np.array([0.0, 0.0, r_loaded])
+        if self.condition == "standing":
+            t = self.vehicle["tire"]
+            mdl.add_element(ContactSpring(
+                f"tire_contact_{side}", mk(kn, patch),
+                (t["longitudinal_stiffness_N_per_m"], t["lateral_stiffness_N_per_m"],
+                 t["vertical_stiffness_N_per_m"]),
+                (0.0, 0.0, t["vertical_damping_Ns_per_m"]),
+                (0.0, 0.0, t["wheel_load_N"])))
+        self.sides[side] = SideInfo(
+            mdl.index[kn], mdl.index[la], mdl.index[f"tie_rod_{side}"],
+            mk(kn, P["wheel_centre"], "wc"), mk(kn, patch, "patch"),
+            mk(kn, P["lower_ball_joint"], "bj"), mk(kn, P["strut_top_mount"], "top"),
+            f"tie_rod_outer_{side}", u)
+
+    def _add_tie_rod(self, side, P):
+        """Lower ball joint and the tie rod's outer (spherical) and inner
+        (universal) joints; returns the tie rod's unit axis inner -> outer."""
+        mdl, mk = self.model, self.model.marker
+        kn, la, tr = f"knuckle_{side}", f"lower_arm_{side}", f"tie_rod_{side}"
+        mdl.add_joint(Spherical(f"ball_joint_{side}", mk(la, P["lower_ball_joint"]),
+                                mk(kn, P["lower_ball_joint"])))
+        mdl.add_joint(Spherical(f"tie_rod_outer_{side}", mk(tr, P["tie_rod_outer"]),
+                                mk(kn, P["tie_rod_outer"])))
+        u = P["tie_rod_outer"] - P["tie_rod_inner"]
+        u /= np.linalg.norm(u)
+        z = np.array([0.0, 0.0, 1.0])
+        a_rack = z - (z @ u) * u
+        if np.linalg.norm(a_rack) < 0.05:  # within ~3 deg of vertical
+            raise VehicleError(
+                "hardpoints.tie_rod_inner_m -> hardpoints.tie_rod_outer_m: the tie rod "
+                f"is (nearly) vertical (direction {np.round(u, 3).tolist()}); the inner "
+                "universal joint needs a tie rod at least 3 deg from vertical")
+        a_rack /= np.linalg.norm(a_rack)
+        mdl.add_joint(Universal(f"tie_rod_inner_{side}", mk(tr, P["tie_rod_inner"]),
+                                mk("rack", P["tie_rod_inner"]), np.cross(u, a_rack), a_rack))
+        return u
+
+    def _add_strut(self, side, P):
+        """Strut top mount (point or rod, module docstring) and the coil
+        spring + damper along the strut line, with its preload."""
+        v, mdl, mk = self.vehicle, self.model, self.model.marker
+        kn = f"knuckle_{side}"
+        strut = P["strut_top_mount"] - P["strut_lower_mount"]
+        top = self._bush(f"top_mount_{side}", "top_mount", mk(None, P["strut_top_mount"]),
+                         mk(kn, P["strut_top_mount"]),
+                         _frame(strut, np.array([0.0, 1.0, 0.0])))
+        if self.strut_mount == "rod":
+            top = StrutMount(top.name, top.mi, top.mj, top.K, top.C, top.frame, strut)
+        mdl.add_element(top)
+        mdl.add_element(AxialSpring(f"strut_spring_{side}", mk(None, P["strut_top_mount"]),
+                                    mk(kn, P["strut_lower_mount"]),
+                                    v["spring"]["rate_N_per_m"],
+                                    v["damper"]["damping_Ns_per_m"],
+                                    preload=-v["spring"]["preload_N"]))
 
     # --------------------------------------------------------------
-    def mirror_operator(self):
+    def mirror_operator(self) -> np.ndarray:
         """S (n, n): generalized coordinates -> their mirror image (y -> -y).
 
         A mode with ``S q = q`` is symmetric (in phase), ``S q = -q``
@@ -296,7 +334,7 @@ class Suspension:
             S[6 * c:6 * c + 6, 6 * c:6 * c + 6] = T
         return S
 
-    def wheel_angles(self, cfg, side):
+    def wheel_angles(self, cfg: Configuration, side: str) -> tuple[float, float]:
         """Toe (toe-in positive) and camber (top outward positive) [rad] of
         the wheel at configuration ``cfg``."""
         s = _SIGN[side]
@@ -304,7 +342,8 @@ class Suspension:
         lateral = a[1] * s
         return math.atan2(a[0], lateral), math.atan2(-a[2], math.hypot(lateral, a[0]))
 
-    def steering_axis(self, cfg, side):
+    def steering_axis(self, cfg: Configuration,
+                      side: str) -> tuple[float, float, float, float]:
         """Kingpin inclination, caster [rad], scrub radius and caster trail
         [m] at ``cfg``.  The McPherson steering axis runs from the lower
         ball joint to the strut top mount; scrub and trail are measured on
@@ -322,8 +361,8 @@ class Suspension:
         return kpi, caster, (patch[1] - g[1]) * s, g[0] - patch[0]
 
 
-def build_suspension(vehicle=None, condition="standing",
-                     linearization="design", strut_mount="point") -> Suspension:
+def build_suspension(vehicle: dict | None = None, condition: str = "standing",
+                     linearization: str = "design", strut_mount: str = "point") -> Suspension:
     """Build the McPherson model from a vehicle data set.
 
     Parameters
@@ -387,6 +426,6 @@ def design_residual(sus: Suspension) -> dict:
             "max_moment_Nm": float(np.abs(rr[:, 3:]).max())}
 
 
-def total_mass(vehicle, side="left"):
+def total_mass(vehicle: dict, side: str = "left") -> float:
     """Knuckle-assembly mass [kg] (helper for reports)."""
     return _composite([get(vehicle, f"parts.{p}") for p in _KNUCKLE_PARTS], side)[0]
