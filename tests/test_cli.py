@@ -169,3 +169,34 @@ def test_main_in_process(tmp_path, capsys):
     assert len(json.loads(capsys.readouterr().out)["modes"]) >= 6
     assert cli.main(["modes", "--vehicle", str(tmp_path / "x.toml"), "--count", "0"]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_check_passive_names_the_mode():
+    """A damping ratio below the round-off tolerance, or a non-finite
+    frequency, is refused naming the mode; zero damping (undamped) passes."""
+    from types import SimpleNamespace
+
+    from orchestrator.analysis.modes import DAMPING_TOLERANCE, ModesError, check_passive
+
+    def mode(f, z):
+        return SimpleNamespace(frequency_hz=f, damping_ratio=z, label="steer", phase="left")
+
+    check_passive([mode(5.0, 0.1), mode(13.0, 0.0), mode(20.0, -0.5 * DAMPING_TOLERANCE)])
+    with pytest.raises(ModesError, match=r"mode 2 \(steer left, 13 Hz\) has damping ratio -0.04"):
+        check_passive([mode(5.0, 0.1), mode(13.0, -0.041)])
+    with pytest.raises(ModesError, match="mode 1 .*non-finite"):
+        check_passive([mode(float("nan"), 0.1)])
+
+
+def test_check_steps_limits():
+    """The step count and the record memory against the documented limits."""
+    from orchestrator.commands import MAX_RECORD_BYTES, MAX_STEPS, CliError, check_steps
+
+    assert check_steps(10.0, 1e-3, 45) == 10000
+    with pytest.raises(CliError, match="allowed at most 1e\\+08 steps"):
+        check_steps(MAX_STEPS * 1e-3 * 1.01, 1e-3, 1)
+    rows = MAX_RECORD_BYTES / (8 * 100)  # just beyond the memory limit at 100 columns
+    with pytest.raises(CliError, match="GB of memory"):
+        check_steps(rows * 1e-3 * 1.01, 1e-3, 100)
+    with pytest.raises(CliError, match="inf steps"):
+        check_steps(1e308, 1e-300, 1)

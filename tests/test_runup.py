@@ -137,3 +137,33 @@ def test_cli_bad_option(bad, fmu_dir, tmp_path):
     p = _shimmy("runup", "--serial", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path), *bad)
     assert p.returncode == 2
     assert "Traceback" not in p.stderr
+
+
+def test_failed_case_kept_next_to_finished(fmu_paths):
+    """A mass beyond the Tire FMU's own range (10 kg) fails that case at its
+    start; the finished case stays analysed, the failed one is marked with
+    the FMU's one-line cause (the study is not thrown away)."""
+    res = R.runup_study(fmu_paths, masses_g=(40.0, 20000.0), acceleration=4.0,
+                        scheduler="serial", **SHORT)
+    ok, bad = res["cases"]
+    assert ok["complete"] and ok["analysed"] and ok["peak_amplitude"] > 0
+    assert not bad["complete"] and not bad["analysed"] and bad["peak_amplitude"] is None
+    assert "unbalance_mass_left" in bad["failure"] and "out of range" in bad["failure"]
+    assert "\n" not in bad["failure"]
+
+
+def _raise_above_100(args):
+    """Task for the failure path: raises for a mass above 100 g."""
+    if args["unbalance_g"] > 100:
+        raise ValueError(f"mass {args['unbalance_g']} too large")
+    return {"unbalance_g": args["unbalance_g"], "complete": True}
+
+
+def test_raising_task_becomes_failed_case():
+    args = [R.runup_args({}, None, m) for m in (10.0, 500.0, 20.0)]
+    cases, engine = R._run_tasks(_raise_above_100, args, "serial")
+    assert engine == "serial"
+    assert [c["unbalance_g"] for c in cases] == [10.0, 500.0, 20.0]
+    assert cases[0]["complete"] and cases[2]["complete"]
+    assert cases[1]["complete"] is False and cases[1]["analysed"] is False
+    assert cases[1]["failure"] == "ValueError: mass 500.0 too large"

@@ -197,4 +197,21 @@ def test_cli_json(capsys, tmp_path):
     out = json.loads(capsys.readouterr().out)
     assert set(out["cases"]) == {"aligning_torque"}
     assert out["png"] and all(os.path.exists(p) for p in out["png"])
-    assert main(["spmd", "--fx", "0", "--no-plots"]) == 2
+    # a load outside (0, 20000] N is refused by the option parser (exit 2)
+    for bad in ("0", "20001"):
+        with pytest.raises(SystemExit) as exc:
+            main(["spmd", "--fx", bad, "--no-plots"])
+        assert exc.value.code == 2
+
+
+def test_validity_check_refuses_large_toe():
+    """check_validity against hand-made curves: the limit is on |toe| and
+    |camber| of either side; inside it the result passes."""
+    from orchestrator.commands import CliError
+    from orchestrator.commands.spmd import MAX_ANGLE_DEG, check_validity
+
+    inside = {"toe_deg": [-0.5 * MAX_ANGLE_DEG, 0.0], "camber_deg": [0.0, MAX_ANGLE_DEG]}
+    outside = {"toe_deg": [0.0, 1.01 * MAX_ANGLE_DEG], "camber_deg": [0.0, 0.0]}
+    check_validity({"cases": {"fx": {"left": inside, "right": inside}}})
+    with pytest.raises(CliError, match="fx: right toe reaches 10.1 deg"):
+        check_validity({"cases": {"fx": {"left": inside, "right": outside}}})

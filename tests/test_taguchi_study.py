@@ -132,3 +132,26 @@ def test_cli_json(tmp_path, fmu_dir):
     html = (out / "report.html").read_text()
     assert "Taguchi L27" in html and "data:image/png;base64," in html
     assert 'src="http' not in html  # self-contained
+
+
+def test_failed_runs_keep_the_finished_ones():
+    """A TaskError from the 27 runs becomes TaguchiRunsFailed carrying every
+    finished run (levels and response) and each failed run with its
+    one-line cause."""
+    from orchestrator.analysis.taguchi import l27
+    from orchestrator.cosim.distributed import TaskError, TaskFailure
+    from orchestrator.studies.taguchi_study import TaguchiRunsFailed, _partial
+
+    X = l27()
+    results = [{"response": float(i + 1)} for i in range(27)]
+    results[4] = None
+    exc = TaskError("taguchi runs", [TaskFailure(4, "(...)", "MasterError",
+                                                 "tire_left failed\n at t = 0", 3)], results)
+    partial = _partial(exc, X, "cosim")
+    assert partial["complete"] is False and partial["response_kind"] == "cosim"
+    assert [r["run"] for r in partial["runs"]] == [i + 1 for i in range(27) if i != 4]
+    assert partial["runs"][0] == {"run": 1, "levels": X[0].tolist(), "response": 1.0}
+    assert partial["failed"] == [{"run": 5, "levels": X[4].tolist(),
+                                  "cause": "MasterError: tire_left failed at t = 0"}]
+    msg = str(TaguchiRunsFailed(partial))
+    assert msg == "1 of 27 Taguchi runs failed (run 5: MasterError: tire_left failed at t = 0)"

@@ -12,13 +12,14 @@ from orchestrator.commands import (
     nonnegative_int,
     print_json,
 )
-from orchestrator.analysis.modes import compute
+from orchestrator.analysis.modes import ModesError, check_passive, compute
 
 CONDITIONS = ("standing", "rolling")
 DEFAULT_OUT = os.path.join("out", "modes")
 
-#: Exception types of this command reported as user errors (none of its own).
-ERRORS = ()
+#: A modal result impossible on the passive suspension (negative damping,
+#: non-finite frequency) is a user error: the data set is ill-conditioned.
+ERRORS = (ModesError,)
 
 
 def register(subparsers):
@@ -30,7 +31,9 @@ def register(subparsers):
                     "wheel_camber, steer, subframe_*, ...) and phase (in_phase, "
                     "out_of_phase, left, right, none). Writes one PNG stick figure per "
                     "mode (undeformed grey, deformed coloured) like the paper's "
-                    "Figures 8 and 9.")
+                    "Figures 8 and 9. A mode with negative damping or a non-finite "
+                    "frequency (impossible on this passive system: an ill-conditioned data "
+                    "set) is refused with exit status 2.")
     add_vehicle_option(p)
     p.add_argument("--condition", choices=CONDITIONS, default="standing",
                    help="standing: body fixed, tires on the ground through contact "
@@ -49,6 +52,8 @@ def register(subparsers):
 def run(args):
     vehicle = load_vehicle_arg(args)
     sus, res = compute(vehicle, args.condition)
+    check_passive(res.modes,
+                  f"--vehicle {args.vehicle}" if args.vehicle else "the shipped data set")
     pngs = {}
     count = min(args.count, len(res.modes))
     if count:

@@ -10,13 +10,18 @@ import sys
 from fmus.road.road import ROAD_CLASSES
 from orchestrator.analysis.monolithic import MonolithicError
 from orchestrator.commands import (
+    MAX_SPEED_KMH,
     CliError,
     add_json_option,
+    check_fmu_ranges,
+    check_out_dir,
+    check_steps,
     add_vehicle_option,
     fmu_paths_arg,
     load_vehicle_arg,
     number,
     print_json,
+    user_path,
 )
 from orchestrator.cosim.master import (
     ALGORITHMS,
@@ -68,17 +73,19 @@ def register(subparsers):
                     "complete, 1 an FMU failed (results so far written, marked "
                     "incomplete), 2 a bad option value.")
     add_vehicle_option(p)
-    p.add_argument("--speed-kmh", type=number("speed", 0.0), default=120.0,
-                   help="constant vehicle speed [km/h] (the hands-off system shimmies "
-                        "below about 30 km/h; default 120)")
+    p.add_argument("--speed-kmh", type=number("speed", 0.0, high=MAX_SPEED_KMH, unit="km/h"),
+                   default=120.0,
+                   help="constant vehicle speed [km/h], 0 .. %g (the hands-off system "
+                        "shimmies below about 30 km/h; default 120)" % MAX_SPEED_KMH)
     p.add_argument("--road-class", type=_road_class, default="D",
                    help="ISO 8608 road class A-H, or 'none' (flat); default D")
     p.add_argument("--unbalance-g", type=number("unbalance", 0.0), default=40.0,
-                   help="static unbalance on the left wheel [g] (default 40)")
+                   help="static unbalance on the left wheel [g], within the Tire FMU's "
+                        "unbalance_mass_left range (default 40)")
     p.add_argument("--seed", type=_seed, default=1, help="road random seed (default 1)")
     p.add_argument("--stop-time", type=number("time", 0.0, True), default=None,
                    help="simulated time [s] (default 10; with --system: its default "
-                        "experiment)")
+                        "experiment); at most 1e8 steps and 4 GB of recorded outputs")
     p.add_argument("--step", type=number("step", 0.0, True, 1.0), default=None,
                    help=f"communication step [s] (default {DEFAULT_STEP:g}; with --system: its "
                         "default experiment)")
@@ -105,6 +112,29 @@ def register(subparsers):
     p.add_argument("--no-plots", action="store_true", help="write no PNGs")
     add_json_option(p)
     p.set_defaults(func=run)
+
+
+def _count_outputs(system):
+    """The outputs of every component (what the master records by default)."""
+    from orchestrator.cosim.model_description import ModelDescriptionError, read_model_description
+
+    n = 0
+    for c in system.components:
+        try:
+            md = read_model_description(c.source)
+        except ModelDescriptionError:
+            continue  # reported when the master loads it
+        n += sum(v.causality == "output" for v in md.variables.values())
+    return n
+
+
+def _check_case_ranges(paths, args):
+    """The case options against the FMUs' own parameter ranges (their
+    modelDescription), before the system is built."""
+    check_fmu_ranges(paths["Tire"], {"unbalance_mass_left": ("--unbalance-g",
+                                                             args.unbalance_g, 1.0, "g")})
+    check_fmu_ranges(paths["Road"], {"speed": ("--speed-kmh", args.speed_kmh, 1.0 / 3.6,
+                                                 "km/h")})
 
 
 def _plots(out_dir, t, cols, data, metrics, title):
@@ -185,6 +215,11 @@ def run(args):
 
     if args.system and args.monolithic:
         raise CliError("--monolithic applies to the shipped system, not to --system")
+    check_out_dir(args.out)
+    if not args.system:
+        check_steps(10.0 if args.stop_time is None else args.stop_time,
+                    DEFAULT_STEP if args.step is None else args.step,
+                    len(_monolithic_outputs()) + 1)
     vehicle = load_vehicle_arg(args)
     tmp = None
     try:
@@ -196,10 +231,17 @@ def run(args):
             try:
                 system = ssp.read_system(args.system, extract_dir=tmp)
             except ssp.SspError as exc:
-                raise CliError(f"--system {args.system}: {exc}") from None
+                raise CliError(f"--system {args.system}: {user_path(exc, tmp, args.system)}") \
+                    from None
             exp = system.experiment
             step = exp.step if args.step is None else args.step
             stop = exp.stop if args.stop_time is None else args.stop_time
+            origin = (f"{os.path.basename(args.system)} stopTime" if args.stop_time is None
+                      else "--stop-time")
+            step_origin = (f"{os.path.basename(args.system)} stepSize" if args.step is None
+                           else "--step")
+            ncols = 1 + _count_outputs(system)
+            check_steps(stop, step, ncols, origin, step_origin, start=exp.start)
             system.experiment = Experiment(exp.start, stop, step)
             outputs, case = None, None
             title = f"{system.name} ({os.path.basename(args.system)})"
@@ -208,6 +250,8 @@ def run(args):
             args.stop_time = 10.0 if args.stop_time is None else args.stop_time
             case = case_parameters(args.speed_kmh, args.road_class, args.unbalance_g, args.seed)
             paths = None if args.monolithic else fmu_paths_arg(args)
+            if paths is not None:
+                _check_case_ranges(paths, args)
             exp = Experiment(0.0, args.stop_time, args.step)
             if args.monolithic:
                 system = None

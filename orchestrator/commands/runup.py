@@ -10,22 +10,30 @@ import os
 import sys
 
 from orchestrator.commands import (
+    MAX_SPEED_KMH,
     CliError,
+    fmu_range,
+    check_out_dir,
+    check_steps,
     add_json_option,
     add_vehicle_option,
     fmu_paths_arg,
     load_vehicle_arg,
     number,
+    positive_int,
     print_json,
 )
 from orchestrator.shimmy.signals import DEFAULT_STEP
 from orchestrator.studies.runup import (
     DEFAULT_ACCELERATION,
+    DEFAULT_HOLD_S,
     DEFAULT_MASSES_G,
     DEFAULT_RESIDUAL_G,
     FS_OUT,
     NFFT,
+    RECORDED,
     RunupError,
+    effective_unbalance,
 )
 
 ERRORS = (RunupError,)
@@ -58,7 +66,8 @@ def register(subparsers):
                     "amplitude. Exit status: 0 complete, 1 a run failed, 2 a bad option.")
     add_vehicle_option(p)
     p.add_argument("--masses", type=_masses, default=list(DEFAULT_MASSES_G),
-                   help="added unbalance masses [g], comma-separated (default 0,20,40,60,80)")
+                   help="added unbalance masses [g], comma-separated (default 0,20,40,60,80); "
+                        "each with the residual within the Tire FMU's unbalance range")
     p.add_argument("--acceleration", type=number("acceleration", 0.0, True, 20.0),
                    default=DEFAULT_ACCELERATION,
                    help=f"ramp acceleration [m/s2] (default {DEFAULT_ACCELERATION:g}: "
@@ -67,12 +76,15 @@ def register(subparsers):
                    help="residual static unbalance [g] on the same wheel, 90 deg from the "
                         f"added mass (default {DEFAULT_RESIDUAL_G:g}: workshop tolerance; 0: "
                         "the 0 g run is identically zero)")
-    p.add_argument("--v-start", type=number("speed", 0.0, True), default=40.0,
-                   help="ramp start speed [km/h] (default 40)")
-    p.add_argument("--v-end", type=number("speed", 0.0, True), default=140.0,
-                   help="ramp end speed [km/h] (default 140)")
-    p.add_argument("--settle", type=number("time", 0.0), default=2.0,
-                   help="time at the start speed before the ramp [s] (default 2)")
+    p.add_argument("--v-start", type=number("speed", 0.0, True, MAX_SPEED_KMH, "km/h"),
+                   default=40.0, help=f"ramp start speed [km/h], <= {MAX_SPEED_KMH:g} "
+                                      "(default 40)")
+    p.add_argument("--v-end", type=number("speed", 0.0, True, MAX_SPEED_KMH, "km/h"),
+                   default=140.0, help=f"ramp end speed [km/h], <= {MAX_SPEED_KMH:g} "
+                                       "(default 140)")
+    p.add_argument("--settle", type=number("time", 0.0, high=3600.0, unit="s"), default=2.0,
+                   help="time at the start speed before the ramp [s], <= 3600 (default 2); "
+                        "a run-up is at most 1e8 steps and 4 GB of records")
     p.add_argument("--step", type=number("step", 0.0, True, 0.01), default=DEFAULT_STEP,
                    help=f"communication step [s] (default {DEFAULT_STEP:g})")
     p.add_argument("--softening", type=number("softening", 0.0), default=None,
@@ -86,12 +98,42 @@ def register(subparsers):
                    help="dask scheduler address of an existing cluster (default: a local "
                         "cluster, one worker per core)")
     p.add_argument("--serial", action="store_true", help="run the masses in this process")
+    p.add_argument("--workers", metavar="N", type=positive_int, default=None,
+                   help="worker processes of the local cluster (default: one per core)")
     p.add_argument("--fmu-dir", metavar="DIR", default=None,
                    help="use the pre-built FMUs in DIR instead of the cache")
     p.add_argument("--progress", action="store_true", help="progress bar on stderr")
+    p.add_argument("--verbose", action="store_true",
+                   help="show dask's own log messages (default: quiet)")
     p.add_argument("--no-plots", action="store_true", help="write no PNGs")
     add_json_option(p)
     p.set_defaults(func=run)
+
+
+def check_args(args, paths=None):
+    """Every setting of the study, before its first task: the ramp's steps
+    and records, and (with ``paths``, model -> FMU) each mass with the
+    residual against the Tire FMU's own unbalance range."""
+    if args.v_end <= args.v_start:
+        raise CliError(f"--v-end {args.v_end:g} must exceed --v-start {args.v_start:g}")
+    if args.serial and args.scheduler:
+        raise CliError("--serial and --scheduler exclude each other")
+    check_out_dir(args.out)
+    ramp_s = (args.v_end - args.v_start) / 3.6 / args.acceleration
+    check_steps(args.settle + ramp_s + DEFAULT_HOLD_S, args.step, len(RECORDED) + 1,
+                what=f"the run-up ({args.settle:g} s settling + {ramp_s:.4g} s ramp at "
+                     f"--acceleration {args.acceleration:g})")
+    if paths is None:
+        return
+    lo, hi = fmu_range(paths["Tire"], "unbalance_mass_left")
+    for m in args.masses:
+        m_eff, _ = effective_unbalance(m, args.residual_g)
+        if not lo <= m_eff <= hi:
+            with_residual = (f" (with --residual-g {args.residual_g:g}: {m_eff:.6g} g)"
+                             if args.residual_g else "")
+            raise CliError(f"--masses {m:g}{with_residual} is out of range: allowed "
+                           f"{lo:g} .. {hi:g} g including the residual "
+                           f"({os.path.basename(str(paths['Tire']))} unbalance_mass_left)")
 
 
 def _table(cases):
@@ -110,19 +152,23 @@ def run(args):
     from orchestrator.report.runup_plots import runup_pngs
     from orchestrator.studies.runup import runup_study
 
-    if args.v_end <= args.v_start:
-        raise CliError(f"--v-end {args.v_end:g} must exceed --v-start {args.v_start:g}")
-    if args.serial and args.scheduler:
-        raise CliError("--serial and --scheduler exclude each other")
+    from orchestrator.cosim.distributed import set_verbose
+
+    check_args(args)
     vehicle = load_vehicle_arg(args)
     paths = fmu_paths_arg(args)
+    check_args(args, paths)
+    set_verbose(args.verbose)
     scheduler = "serial" if args.serial else args.scheduler
     res = runup_study(paths, vehicle, args.masses, args.acceleration, args.step,
                       args.residual_g, args.softening, scheduler=scheduler,
-                      progress=args.progress, v_start_kmh=args.v_start,
-                      v_end_kmh=args.v_end, settle_s=args.settle)
-    pngs = {} if args.no_plots else runup_pngs(
-        res, args.out, os.path.basename(args.vehicle) if args.vehicle else "shipped vehicle")
+                      progress=args.progress, workers=args.workers,
+                      v_start_kmh=args.v_start, v_end_kmh=args.v_end, settle_s=args.settle)
+    # plots and the HTML report of the cases that have a record; the
+    # table and summary.json list every case, a failed one marked
+    drawn = dict(res, cases=[c for c in res["cases"] if c.get("analysed", True)])
+    pngs = {} if args.no_plots or not drawn["cases"] else runup_pngs(
+        drawn, args.out, os.path.basename(args.vehicle) if args.vehicle else "shipped vehicle")
     rows = _table(res["cases"])
     paper = {"finding": "peak in 13-18 Hz between 100 and 120 km/h",
              "reproduced": all(r["peak_speed_kmh"] is not None
@@ -145,7 +191,7 @@ def run(args):
     from orchestrator.report.sections import runup_blocks
     summary["files"]["report_html"] = write_html(
         os.path.join(args.out, "report.html"),
-        html_document("shimmy-cosim run-up", [Section("Run-up", runup_blocks(res, pngs))],
+        html_document("shimmy-cosim run-up", [Section("Run-up", runup_blocks(drawn, pngs))],
                       subtitle=summary["vehicle"]))
     summary["files"]["summary"] = os.path.join(args.out, "summary.json")
     atomic_write_text(summary["files"]["summary"],
@@ -155,8 +201,9 @@ def run(args):
     else:
         _print_summary(summary)
     if not all(r["complete"] for r in rows):
-        print("shimmy: a run-up case is incomplete: " + "; ".join(
-            str(r["failure"]) for r in rows if not r["complete"]), file=sys.stderr)
+        print("shimmy: run-up incomplete (finished cases written): " + "; ".join(
+            f"{r['unbalance_g']:g} g failed: {' '.join(str(r['failure']).split())}"
+            for r in rows if not r["complete"]), file=sys.stderr)
         return 1
     return 0
 

@@ -8,8 +8,10 @@ import math
 import os
 
 from orchestrator.commands import (
+    MAX_SPEED_KMH,
     CliError,
     add_json_option,
+    check_out_dir,
     add_vehicle_option,
     load_vehicle_arg,
     print_json,
@@ -41,9 +43,9 @@ def register(subparsers):
                     "damping against speed.")
     add_vehicle_option(p)
     p.add_argument("--speeds", metavar="V", nargs="+", default=None,
-                   help="speeds [km/h], > 0: values and/or ranges START:STOP:STEP "
+                   help="speeds [km/h], > 0 and <= %g: values and/or ranges START:STOP:STEP "
                         "(inclusive), e.g. --speeds 10:200:5 (the default) or "
-                        "--speeds 20 60 120")
+                        "--speeds 20 60 120" % MAX_SPEED_KMH)
     p.add_argument("--fmax", metavar="HZ", type=float, default=60.0,
                    help="modes above this natural frequency are left out of the text "
                         "table and the PNG (default 60 Hz; --json lists all)")
@@ -73,6 +75,9 @@ def parse_speeds(items):
         for x in nums:
             if not (x == x and not math.isinf(x) and x > 0):
                 raise CliError(f"--speeds {item!r}: allowed finite speeds > 0 km/h")
+        if any(x > MAX_SPEED_KMH for x in nums[:2]):  # speeds, not the STEP
+            raise CliError(f"--speeds {item!r}: allowed speeds > 0 and <= "
+                           f"{MAX_SPEED_KMH:g} km/h")
         if len(nums) == 1:
             out.append(nums[0])
         elif len(nums) == 3 and nums[1] >= nums[0]:
@@ -93,13 +98,16 @@ def run(args):
     speeds = parse_speeds(args.speeds)
     if not (args.fmax == args.fmax and args.fmax > 0):
         raise CliError(f"--fmax {args.fmax!r}: allowed a frequency > 0 Hz")
-    from orchestrator.cosim.distributed import scheduler_from_args
+    from orchestrator.cosim.distributed import scheduler_from_args, scheduler_session
 
+    check_out_dir(args.out)
+    scheduler_from_args(args)  # its option errors before any work
     vehicle = load_vehicle_arg(args)
     # One eigenanalysis task per speed: a local dask cluster by default
-    # (--serial for in-process), the same result either way.
-    res = stability.stability_map(vehicle, speeds, scheduler=scheduler_from_args(args),
-                                  progress=args.progress)
+    # (--serial for in-process, --workers N), the same result either way.
+    with scheduler_session(args) as scheduler:
+        res = stability.stability_map(vehicle, speeds, scheduler=scheduler,
+                                      progress=args.progress)
     pngs = []
     if not args.no_plots:
         pngs.append(stability.stability_png(res, os.path.join(args.out, "stability.png"),

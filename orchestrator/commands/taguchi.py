@@ -11,12 +11,14 @@ from orchestrator.commands import (
     CliError,
     add_json_option,
     add_vehicle_option,
+    check_out_dir,
+    fmu_paths_arg,
     load_vehicle_arg,
     number,
     print_json,
 )
 from orchestrator.cosim.master import MasterError
-from orchestrator.studies.taguchi_study import TaguchiStudyError
+from orchestrator.studies.taguchi_study import TaguchiRunsFailed, TaguchiStudyError
 
 
 def _errors():
@@ -36,10 +38,9 @@ def _scheduler_options(p):
     add_scheduler_options(p, what="27 Taguchi runs")
 
 
-def _scheduler(args):
-    from orchestrator.cosim.distributed import scheduler_from_args
-
-    return scheduler_from_args(args)
+#: Longest simulated time [s] of one run, confirmation or agreement case:
+#: an hour at the 1 ms step is 3.6e6 steps and about 1.3 GB of records.
+MAX_TIME_S = 3600.0
 
 
 def register(subparsers):
@@ -62,20 +63,25 @@ def register(subparsers):
                    help="transfer: expected band RMS from the LTI transfer functions (road "
                         "PSD + unbalance line; 0.15 s per run, default); cosim: band RMS of "
                         "a co-simulation per run (--stop-time each)")
-    p.add_argument("--stop-time", type=number("time", 0.0, True), default=10.0,
-                   help="simulated time of each run with --response cosim [s] (default 10)")
-    p.add_argument("--confirm-time", type=number("time", 0.0, True), default=51.2,
+    p.add_argument("--stop-time", type=number("time", 0.0, True, MAX_TIME_S, "s"), default=10.0,
+                   help="simulated time of each run with --response cosim [s], 2 .. "
+                        f"{MAX_TIME_S:g} (default 10)")
+    p.add_argument("--confirm-time", type=number("time", 0.0, True, MAX_TIME_S, "s"),
+                   default=51.2,
                    help="analysed time of each confirmation co-simulation [s], after 1 s "
                         "of settling (default 51.2: 8192 samples at 160 Hz, the paper's "
-                        "0.0195 Hz resolution; >= 2 for a quick check)")
+                        "0.0195 Hz resolution; >= 2 for a quick check; <= "
+                        f"{MAX_TIME_S:g})")
     p.add_argument("--no-confirm", action="store_true",
                    help="skip the confirmation co-simulations")
     p.add_argument("--agreement", choices=("monolithic", "cosim", "none"),
                    default="monolithic",
                    help="time-domain check of the transfer response on runs 1, 14, 27 "
                         "(default: monolithic LTI simulation)")
-    p.add_argument("--agreement-time", type=number("time", 0.0, True), default=10.0,
-                   help="simulated time of each agreement run [s] (default 10)")
+    p.add_argument("--agreement-time", type=number("time", 0.0, True, MAX_TIME_S, "s"),
+                   default=10.0,
+                   help=f"simulated time of each agreement run [s], 2 .. {MAX_TIME_S:g} "
+                        "(default 10)")
     p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"output folder (default {DEFAULT_OUT})")
     p.add_argument("--fmu-dir", metavar="DIR", default=None,
@@ -90,6 +96,7 @@ def run(args):
     from orchestrator.cosim.files import atomic_write_text, jsonable
     from orchestrator.report.runup_plots import comparison_png
     from orchestrator.report.taguchi_plots import effects_png
+    from orchestrator.cosim.distributed import scheduler_from_args, scheduler_session
     from orchestrator.studies.taguchi_study import run_study
 
     if args.confirm_time < 2.0 and not args.no_confirm:
@@ -101,15 +108,23 @@ def run(args):
         raise CliError(f"--stop-time {args.stop_time:g}: allowed >= 2 s")
     if args.fmu_dir and not os.path.isdir(args.fmu_dir):
         raise CliError(f"--fmu-dir {args.fmu_dir}: no such folder")
+    check_out_dir(args.out)
+    scheduler_from_args(args)  # its option errors before any work
+    if args.fmu_dir:
+        fmu_paths_arg(args, quiet=True)  # every FMU readable before the first run
     vehicle = load_vehicle_arg(args)
-    scheduler = _scheduler(args)
     log = (lambda msg: print(f"shimmy: {msg}", file=sys.stderr)) if args.progress else None
-    rep = run_study(vehicle, response=args.response, scheduler=scheduler,
-                    progress=args.progress, stop_time=args.stop_time, fmu_dir=args.fmu_dir,
-                    confirm=not args.no_confirm, confirm_time=args.confirm_time,
-                    agreement_runs=() if args.agreement == "none" else (0, 13, 26),
-                    agreement_engine=args.agreement, agreement_time=args.agreement_time,
-                    log=log)
+    try:
+        with scheduler_session(args) as scheduler:
+            rep = run_study(vehicle, response=args.response, scheduler=scheduler,
+                            progress=args.progress, stop_time=args.stop_time,
+                            fmu_dir=args.fmu_dir, confirm=not args.no_confirm,
+                            confirm_time=args.confirm_time,
+                            agreement_runs=() if args.agreement == "none" else (0, 13, 26),
+                            agreement_engine=args.agreement,
+                            agreement_time=args.agreement_time, log=log)
+    except TaguchiRunsFailed as exc:
+        return _write_partial(args, exc)
     os.makedirs(args.out, exist_ok=True)
     files = {}
     if not args.no_plots:
@@ -138,6 +153,26 @@ def run(args):
     else:
         _print(public)
     return 0
+
+
+def _write_partial(args, exc: TaguchiRunsFailed) -> int:
+    """The finished runs of a study whose runs partly failed, in
+    taguchi.json (``complete`` False, the failed runs with their cause);
+    the cause on one stderr line; exit status 1."""
+    import json
+
+    from orchestrator.cosim.files import atomic_write_text, jsonable
+
+    os.makedirs(args.out, exist_ok=True)
+    path = os.path.join(args.out, "taguchi.json")
+    partial = dict(exc.partial, vehicle=args.vehicle or "shipped default",
+                   files={"json": path})
+    atomic_write_text(path, json.dumps(jsonable(partial), indent=2, allow_nan=False) + "\n")
+    if args.json:
+        print_json(partial)
+    print(f"shimmy: taguchi incomplete, {len(partial['runs'])} finished runs written to "
+          f"{path}: {' '.join(str(exc).split())}", file=sys.stderr)
+    return 1
 
 
 def _f(x, fmt="{:.3g}"):

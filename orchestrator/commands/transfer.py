@@ -9,6 +9,7 @@ import math
 import os
 
 from orchestrator.commands import (
+    MAX_SPEED_KMH,
     CliError,
     add_json_option,
     add_vehicle_option,
@@ -18,6 +19,13 @@ from orchestrator.commands import (
 )
 
 DEFAULT_OUT = os.path.join("out", "transfer")
+
+#: Most frequencies of one response (each a complex solve of the assembled
+#: system): 1e5 points is a 0.5 mHz grid over 50 Hz and a few hundred MB.
+MAX_POINTS = 100_000
+
+#: Highest frequency [Hz]: the linear model's modes end in the kHz range.
+MAX_FREQUENCY_HZ = 1e4
 
 
 def _errors():
@@ -43,13 +51,15 @@ def register(subparsers):
                     "path and writes a Bode PNG.")
     add_vehicle_option(p)
     p.add_argument("--speed-kmh", metavar="V", type=float, default=120.0,
-                   help="vehicle speed [km/h], > 0 (default 120)")
+                   help=f"vehicle speed [km/h], > 0 and <= {MAX_SPEED_KMH:g} (default 120)")
     p.add_argument("--fmin", metavar="HZ", type=float, default=1.0,
                    help="lowest frequency [Hz], >= 0 (default 1)")
     p.add_argument("--fmax", metavar="HZ", type=float, default=50.0,
-                   help="highest frequency [Hz], > fmin (default 50)")
+                   help=f"highest frequency [Hz], > fmin and <= {MAX_FREQUENCY_HZ:g} "
+                        "(default 50)")
     p.add_argument("--points", metavar="N", type=positive_int, default=2000,
-                   help="number of frequencies, linearly spaced (default 2000)")
+                   help=f"number of frequencies, linearly spaced, <= {MAX_POINTS} "
+                        "(default 2000)")
     add_json_option(p)
     p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"folder for the PNGs (default: {DEFAULT_OUT})")
@@ -63,13 +73,16 @@ def _finite(x):
 
 def check_args(args):
     v = args.speed_kmh
-    if not (_finite(v) and v > 0):
-        raise CliError(f"--speed-kmh {v!r}: allowed a finite speed > 0 km/h")
+    if not (_finite(v) and 0 < v <= MAX_SPEED_KMH):
+        raise CliError(f"--speed-kmh {v!r}: allowed a finite speed > 0 and <= "
+                       f"{MAX_SPEED_KMH:g} km/h")
+    if args.points > MAX_POINTS:
+        raise CliError(f"--points {args.points}: allowed 1 .. {MAX_POINTS}")
     if not (_finite(args.fmin) and args.fmin >= 0):
         raise CliError(f"--fmin {args.fmin!r}: allowed a finite frequency >= 0 Hz")
-    if not (_finite(args.fmax) and args.fmax > args.fmin):
+    if not (_finite(args.fmax) and args.fmin < args.fmax <= MAX_FREQUENCY_HZ):
         raise CliError(f"--fmax {args.fmax!r}: allowed a finite frequency > --fmin "
-                       f"({args.fmin!r} Hz)")
+                       f"({args.fmin!r} Hz) and <= {MAX_FREQUENCY_HZ:g} Hz")
 
 
 def run(args):

@@ -4,11 +4,25 @@ model descriptions without running it."""
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import tempfile
+import zipfile
 
-from orchestrator.commands import add_json_option, load_vehicle_arg, print_json
+from orchestrator.commands import (
+    CliError,
+    add_json_option,
+    load_vehicle_arg,
+    print_json,
+    user_path,
+)
 from orchestrator.cosim.ssp import SspError
 
 ERRORS = (SspError,)
+
+#: Most bytes an .ssp may unpack to (its FMUs included): a validation
+#: unpacks it into a temporary folder, removed afterwards.
+MAX_EXTRACT_BYTES = 2 * 10 ** 9
 
 
 def register(subparsers):
@@ -18,7 +32,10 @@ def register(subparsers):
                     "variables (in connections, connectors and parameter bindings), "
                     "causality and type mismatches, inputs that are neither connected "
                     "nor have a start value, duplicate connections, missing FMUs. Each "
-                    "problem names the element and the connector. Exit status: 0 valid, "
+                    "problem names the element and the connector; algebraic loops "
+                    "(direct feedthrough cycles, self-loops included) are listed. An .ssp "
+                    "is unpacked (at most 2 GB) into a temporary folder, removed after. "
+                    "Exit status: 0 valid, "
                     "1 problems found, 2 the file cannot be read. With --vehicle, also "
                     "report every vehicle parameter whose value in the system (its "
                     "binding, else the FMU's start value) differs from that data set.")
@@ -30,18 +47,54 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
+def _check_archive(path):
+    """Refuse an .ssp that would unpack to more than
+    :data:`MAX_EXTRACT_BYTES` (before unpacking anything)."""
+    if not zipfile.is_zipfile(path):
+        return  # an .ssd, or not an archive: read_document says which
+    with zipfile.ZipFile(path) as z:
+        total = sum(i.file_size for i in z.infolist())
+    if total > MAX_EXTRACT_BYTES:
+        raise CliError(f"{path}: unpacks to {total / 1e9:.3g} GB: allowed at most "
+                       f"{MAX_EXTRACT_BYTES / 1e9:g} GB")
+
+
+def algebraic_loops(system) -> list[str]:
+    """Members of the algebraic loops of ``system`` (the master's plan,
+    :func:`orchestrator.cosim.plan.build_plan`); empty when there are none
+    or when the system cannot be planned (its problems are reported)."""
+    from orchestrator.cosim.master import MasterError
+    from orchestrator.cosim.model_description import ModelDescriptionError, read_model_description
+    from orchestrator.cosim.plan import build_plan
+
+    try:
+        mds = {c.name: read_model_description(c.source) for c in system.components}
+        return list(build_plan(system, mds).loops)
+    except (MasterError, ModelDescriptionError):
+        return []
+
+
 def run(args):
     from orchestrator.cosim.ssp import read_document, validate_system
 
-    doc = read_document(args.file)
-    problems = validate_system(doc.system, doc.connectors, doc.binding_types)
-    if args.vehicle:
-        problems += vehicle_problems(doc.system, load_vehicle_arg(args), args.vehicle)
+    _check_archive(args.file)
+    tmp = tempfile.mkdtemp(prefix="shimmy-validate-")
+    try:
+        try:
+            doc = read_document(args.file, extract_dir=tmp)
+        except SspError as exc:
+            raise SspError(user_path(exc, tmp, args.file)) from None
+        problems = validate_system(doc.system, doc.connectors, doc.binding_types)
+        if args.vehicle:
+            problems += vehicle_problems(doc.system, load_vehicle_arg(args), args.vehicle)
+        loops = algebraic_loops(doc.system) if not problems else []
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     s = doc.system
     if args.json:
         print_json({"file": args.file, "valid": not problems, "problems": problems,
                     "components": [c.name for c in s.components],
-                    "connections": len(s.connections),
+                    "connections": len(s.connections), "algebraic_loops": loops,
                     "experiment": {"start": s.experiment.start, "stop": s.experiment.stop,
                                    "step": s.experiment.step}})
     elif problems:
@@ -53,6 +106,8 @@ def run(args):
               f"connections, {sum(len(c.parameters) for c in s.components)} parameter "
               f"bindings; {s.experiment.start:g}-{s.experiment.stop:g} s at "
               f"{s.experiment.step:g} s)")
+        if loops:
+            print(f"algebraic loop (direct feedthrough) through: {', '.join(loops)}")
     return 1 if problems else 0
 
 

@@ -1,13 +1,13 @@
 """Independent study tasks (Taguchi runs, unbalance-mass cases, stability-map
-speeds) on dask.distributed (issue 3, section 4).
+speeds) on dask.distributed.
 
 :func:`run_tasks` maps a pure, module-level function over a list of
 argument tuples and returns the results in input order:
 
 - ``scheduler=None``: a :class:`distributed.LocalCluster` created for the
   call -- one single-threaded worker *process* per core (``workers`` to
-  override), dask's logging silenced to warnings, no dashboard -- and closed
-  afterwards;
+  override), dask's own logging silenced (:func:`set_verbose` shows it at
+  warnings and above), no dashboard -- and closed afterwards;
 - ``scheduler="serial"``: a plain in-process loop (same results; for
   debugging, profiling and tests);
 - ``scheduler="tcp://host:port"``: an existing cluster (``dask scheduler`` +
@@ -56,6 +56,7 @@ cluster needs the usual ``if __name__ == "__main__":`` guard.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import sys
@@ -64,11 +65,26 @@ import traceback as _traceback
 from dataclasses import dataclass
 
 __all__ = ["DistributedError", "TaskError", "TaskFailure", "run_tasks", "summarize_args",
-           "add_scheduler_options", "scheduler_from_args", "local_client", "close_local",
-           "SERIAL"]
+           "add_scheduler_options", "scheduler_from_args", "scheduler_session",
+           "local_client", "close_local", "set_verbose", "SERIAL"]
 
 #: The ``scheduler`` value selecting the in-process loop.
 SERIAL = "serial"
+
+#: Level of dask's own loggers: a failed task is reported once, by
+#: :class:`TaskError`, not by ~50 lines of worker and scheduler ERROR logs.
+_QUIET, _VERBOSE = logging.CRITICAL + 1, logging.WARNING
+_log_level = _QUIET
+
+
+def set_verbose(verbose: bool) -> None:
+    """Show dask's own log messages (warnings and above) or silence them
+    (the default), in this process and in local clusters created after."""
+    global _log_level
+    _log_level = _VERBOSE if verbose else _QUIET
+    for name in ("distributed", "dask"):
+        logging.getLogger(name).setLevel(_log_level)
+
 
 #: Seconds to wait for an existing scheduler (``scheduler="tcp://..."``).
 CONNECT_TIMEOUT_S = 10.0
@@ -238,7 +254,7 @@ def local_client(workers=None, allowed_failures=2):
         # No dashboard; the scheduler's small HTTP server on a free port
         # (not 8787, which another cluster may hold).
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.WARNING,
+                               dashboard_address=None, silence_logs=_log_level,
                                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
         try:
             client = Client(cluster, set_as_default=False)
@@ -432,6 +448,9 @@ def add_scheduler_options(parser, what="tasks"):
                    help="worker processes of the local cluster (default: one per core)")
     g.add_argument("--no-progress", dest="progress", action="store_false",
                    help="no progress bar on stderr")
+    g.add_argument("--verbose", action="store_true",
+                   help="show dask's own log messages (default: quiet; a failed task is "
+                        "reported in one line)")
     return parser
 
 
@@ -450,3 +469,23 @@ def scheduler_from_args(args):
     if workers is not None and workers < 1:
         raise DistributedError(f"--workers {workers}: allowed an integer >= 1")
     return None
+
+
+@contextlib.contextmanager
+def scheduler_session(args):
+    """The ``scheduler`` of :func:`run_tasks` for the options of
+    :func:`add_scheduler_options`, honouring ``--workers`` and
+    ``--verbose``: with ``--workers N`` one local cluster of N workers,
+    shared by every :func:`run_tasks` call of the command and closed on
+    exit; otherwise what :func:`scheduler_from_args` gives."""
+    set_verbose(bool(getattr(args, "verbose", False)))
+    scheduler = scheduler_from_args(args)
+    workers = getattr(args, "workers", None)
+    if scheduler is None and workers is not None:
+        client = local_client(workers)
+        try:
+            yield client
+        finally:
+            close_local(client)
+    else:
+        yield scheduler

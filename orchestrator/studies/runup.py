@@ -373,9 +373,36 @@ def runup_case(args):
            "complete": bool(res.complete), "failure": None if res.failure is None
            else str(res.failure), "wall_s": wall, "k_scale": k_scale,
            "softening": a.get("softening"), "softening_detail": soft}
+    if not res.complete and len(res.time) < 2:
+        # failed at its start: nothing to analyse, the failure is the result
+        out.update(unanalysed())
+        return out
     out.update(analyse(res.time, res[ACCEL], res[SPEED], res[X_WHEEL], r_roll,
                        t_min=a["settle_s"], v_range_kmh=(v0, v1)))
     return out
+
+
+def unanalysed() -> dict:
+    """The analysis keys of :func:`runup_case` for a case without a record
+    (``analysed`` False): no samples, no peak."""
+    return {"analysed": False, "t160": np.zeros(0), "accel160": np.zeros(0),
+            "speed160_kmh": np.zeros(0), "x_wheel160": np.zeros(0),
+            "tracking": {"speeds_kmh": [], "amplitude": [], "x_amplitude_mm": []},
+            "peak_speed_kmh": None, "peak_amplitude": None, "peak_frequency_hz": None,
+            "spectrum_peak_hz": None, "spectrum_resolution_hz": None,
+            "band_rms_rad_s2": None}
+
+
+def failed_case(args: dict, failure: str) -> dict:
+    """The case dict of a run-up task that raised (``complete`` False,
+    ``failure`` its one-line cause, :func:`unanalysed`)."""
+    m_eff, phase = effective_unbalance(args["unbalance_g"], args["residual_g"])
+    return {"unbalance_g": args["unbalance_g"], "residual_g": args["residual_g"],
+            "effective_unbalance_g": m_eff, "unbalance_phase_rad": phase,
+            "acceleration_mps2": args["acceleration"], "step": args["step"],
+            "stop_time": None, "settle_s": args["settle_s"], "ramp_s": None, "r_roll_m": None,
+            "complete": False, "failure": failure, "wall_s": None, "k_scale": 1.0,
+            "softening": args.get("softening"), "softening_detail": None, **unanalysed()}
 
 
 def analyse(t, accel, speed_mps, x_wheel=None, r_roll=0.313, t_min=None, v_range_kmh=None):
@@ -390,7 +417,7 @@ def analyse(t, accel, speed_mps, x_wheel=None, r_roll=0.313, t_min=None, v_range
     t160, y = resample(t, np.column_stack(cols))
     a160, v160 = y[:, 0], y[:, 1]
     grid, amp = track_vs_speed(t160, a160, v160, r_roll, t_min=t_min, v_range_kmh=v_range_kmh)
-    out = {"t160": t160, "accel160": a160, "speed160_kmh": 3.6 * v160}
+    out = {"analysed": True, "t160": t160, "accel160": a160, "speed160_kmh": 3.6 * v160}
     trk = {"speeds_kmh": grid, "amplitude": amp}
     if x_wheel is not None:
         x160 = y[:, 2]
@@ -485,29 +512,43 @@ def equivalent_stiffness(vehicle, unbalance_g, coeff, residual_g=DEFAULT_RESIDUA
 
 
 # -------------------------------------------------------------- the study
-def _run_tasks(func, args_list, scheduler=None, progress=False):
-    from orchestrator.cosim.distributed import run_tasks
+def _run_tasks(func, args_list, scheduler=None, progress=False, workers=None):
+    """The cases in input order; a task that raised becomes
+    :func:`failed_case` with its cause, the finished ones are kept."""
+    from orchestrator.cosim.distributed import TaskError, run_tasks
 
-    return run_tasks(func, args_list, scheduler=scheduler, progress=progress,
-                     label="run-up cases"), ("serial" if scheduler == "serial" else
-                                            (scheduler or "local cluster"))
+    engine = "serial" if scheduler == "serial" else (scheduler or "local cluster")
+    if not isinstance(engine, str):
+        engine = "dask cluster"
+    try:
+        return run_tasks(func, args_list, scheduler=scheduler, progress=progress,
+                         workers=workers, label="run-up cases"), engine
+    except TaskError as exc:
+        cases = list(exc.results)
+        for f in exc.failures:
+            cause = f"{f.error_type}: {' '.join((f.message or '').split())}"
+            cases[f.index] = failed_case(args_list[f.index], cause)
+        return cases, engine
 
 
 def runup_study(fmu_paths, vehicle=None, masses_g=DEFAULT_MASSES_G,
                 acceleration=DEFAULT_ACCELERATION, step=DEFAULT_STEP,
                 residual_g=DEFAULT_RESIDUAL_G, softening=None, scheduler=None,
-                progress=False, **case_kw):
+                progress=False, workers=None, **case_kw):
     """The unbalance-mass sweep: one :func:`runup_case` per mass, as
     independent tasks (:func:`orchestrator.cosim.distributed.run_tasks`).
     Returns ``{"cases": [...], "settings": {...}, "linearity": ...}``; the
-    plots are drawn by :mod:`orchestrator.report.runup_plots`."""
+    plots are drawn by :mod:`orchestrator.report.runup_plots`.  A case that
+    fails does not stop the others: it is kept with ``complete`` False, its
+    ``failure`` and no analysis (``analysed`` False); ``workers`` sizes the
+    local cluster (``scheduler=None``)."""
     masses = [float(m) for m in masses_g]
     if not masses or any(not (math.isfinite(m) and m >= 0) for m in masses):
         raise RunupError(f"masses {masses_g!r}: allowed one or more values >= 0 g")
     args = [runup_args(fmu_paths, vehicle, m, residual_g, acceleration, step, softening,
                        **case_kw) for m in masses]
     t0 = _time.perf_counter()
-    cases, engine = _run_tasks(runup_case, args, scheduler, progress)
+    cases, engine = _run_tasks(runup_case, args, scheduler, progress, workers)
     wall = _time.perf_counter() - t0
     settings = {"speeds_kmh": [args[0]["v_start_kmh"], args[0]["v_end_kmh"]],
                 "acceleration_mps2": acceleration, "settle_s": args[0]["settle_s"],

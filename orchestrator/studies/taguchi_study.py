@@ -140,6 +140,25 @@ class TaguchiStudyError(ValueError):
     """Invalid study option or a design that gives no valid model."""
 
 
+class TaguchiRunsFailed(RuntimeError):
+    """Some of the 27 runs failed after their retries: no ANOVA is possible.
+
+    Attributes
+    ----------
+    partial : dict
+        ``{"complete": False, "response_kind", "runs": [{"run", "levels",
+        "response"} of every finished run], "failed": [{"run", "levels",
+        "cause"}]}``, JSON-able: what the command writes.
+    """
+
+    def __init__(self, partial: dict):
+        self.partial = partial
+        failed = partial["failed"]
+        shown = "; ".join(f"run {f['run']}: {f['cause']}" for f in failed[:3])
+        more = f"; and {len(failed) - 3} more" if len(failed) > 3 else ""
+        super().__init__(f"{len(failed)} of 27 Taguchi runs failed ({shown}{more})")
+
+
 class Factor:
     """One design factor.
 
@@ -462,6 +481,18 @@ def taguchi_run(args):
     return out
 
 
+def _partial(exc, X, response):
+    """The finished runs and the failed ones (with their one-line cause) of
+    a :class:`~orchestrator.cosim.distributed.TaskError`."""
+    failed = {f.index: f"{f.error_type}: {' '.join((f.message or '').split())}"
+              for f in exc.failures}
+    runs = [{"run": i + 1, "levels": X[i].tolist(), "response": r["response"]}
+            for i, r in enumerate(exc.results) if i not in failed and r is not None]
+    return {"complete": False, "response_kind": response, "runs": runs,
+            "failed": [{"run": i + 1, "levels": X[i].tolist(), "cause": c}
+                       for i, c in sorted(failed.items())]}
+
+
 def _run_all(args_list, scheduler, progress, label="taguchi runs"):
     from orchestrator.cosim.distributed import run_tasks
 
@@ -646,7 +677,12 @@ def run_study(vehicle=None, response="transfer", scheduler="serial", progress=Fa
     args = [{"vehicle": vehicle, "levels": X[r].tolist(), "response": response, "case": c,
              "stop_time": stop_time, "step": step, "fmu_paths": paths} for r in range(27)]
     say(f"27 runs ({response} response)")
-    results = _run_all(args, scheduler, progress)
+    from orchestrator.cosim.distributed import TaskError
+
+    try:
+        results = _run_all(args, scheduler, progress)
+    except TaskError as exc:
+        raise TaguchiRunsFailed(_partial(exc, X, response)) from None
     timings["runs_s"] = time.perf_counter() - t0
     y = np.array([r["response"] for r in results])
     if not np.all(np.isfinite(y) & (y > 0)):
