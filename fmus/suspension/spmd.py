@@ -57,13 +57,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable, Sequence, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from .mcpherson import SIDES, Suspension, build_suspension
 from .multibody import ContactSpring, Configuration, Model, PointLoad
+
+#: Dead loads: ``loads(alpha)`` or a list of :class:`PointLoad` scaled by ``alpha``.
+Loads = Union[Callable[[float], Sequence[PointLoad]], Sequence[PointLoad]]
 
 __all__ = [
     "SpmdError", "ConvergenceError", "LoadPath", "solve_incremental", "solve_exact",
@@ -180,8 +184,11 @@ def _initial_multipliers(model, cfg, Q, f, Phi_q):
     return np.linalg.lstsq(Phi_q.T, Q + f, rcond=None)[0]
 
 
-def solve_incremental(sus, loads, n_increments, *, start=None, correct_residual=True,
-                      orthonormalize=True, tangent="model", fd_step=1e-6):
+def solve_incremental(sus: Suspension | Model, loads: Loads, n_increments: int, *,
+                      start: Configuration | None = None, correct_residual: bool = True,
+                      orthonormalize: bool = True, tangent: str = "model",
+                      fd_step: float = 1e-6) -> LoadPath:
+    # Long only by its docstring (the scheme and its options); the body is ~35 lines.
     """Piecewise-linear incremental quasi-static solution (Eq. 5-7).
 
     At each increment ``n -> n+1`` (load factor ``alpha = (n+1)/N``) solve::
@@ -356,9 +363,12 @@ def _perturbed(cfg, b, k, h):
     return new
 
 
-def solve_exact(sus, loads, n_steps=4, *, alphas=None, start=None, lam0=None,
-                force_tol=1e-9, constraint_tol=1e-12, max_iter=25, max_bisections=6,
-                fd_step=1e-6):
+def solve_exact(sus: Suspension | Model, loads: Loads, n_steps: int = 4, *,
+                alphas: ArrayLike | None = None, start: Configuration | None = None,
+                lam0: np.ndarray | None = None, force_tol: float = 1e-9,
+                constraint_tol: float = 1e-12, max_iter: int = 25, max_bisections: int = 6,
+                fd_step: float = 1e-6) -> LoadPath:
+    # Long only by its docstring (method, tolerances); the body is ~30 lines.
     """Exact nonlinear static equilibrium by Newton-Raphson (Eq. 1-3).
 
     Unknowns ``dq`` (increments about the current pose, applied with the
@@ -482,7 +492,7 @@ def _newton(res, cfg, lam, loads, ftol, ctol, max_iter, h, alpha):
         f"constraint residual {rc:.3g} (tolerance {ctol:.3g})")
 
 
-def configuration_error(a: Configuration, b: Configuration, arm=1.0):
+def configuration_error(a: Configuration, b: Configuration, arm: float = 1.0) -> float:
     """Largest pose difference between two configurations [m]: body
     translations and rotation angles times ``arm`` [m] (a rotation of
     1 mrad at 1 m counts as 1 mm)."""
@@ -510,8 +520,8 @@ LOAD_CASES = {
 TRAVEL_CASES = ("parallel_travel", "opposite_travel")
 
 
-def spmd_model(vehicle=None, tire_support=False, strut_mount="point",
-               linearization="design") -> Suspension:
+def spmd_model(vehicle: dict | None = None, tire_support: bool = False,
+               strut_mount: str = "point", linearization: str = "design") -> Suspension:
     """The ``spmd`` suspension model, optionally with the wheels held
     vertically by the tire's vertical stiffness.
 
@@ -551,7 +561,7 @@ def spmd_model(vehicle=None, tire_support=False, strut_mount="point",
     return sus
 
 
-def design_pad_wrench(sus):
+def design_pad_wrench(sus: Suspension) -> tuple[dict, np.ndarray]:
     """Pad wrench at each contact patch that holds the reference (design)
     configuration in equilibrium, with the multipliers.
 
@@ -594,7 +604,7 @@ def design_pad_wrench(sus):
     return w, x[:m]
 
 
-def rig_start(sus):
+def rig_start(sus: Suspension) -> tuple[dict, np.ndarray, Configuration]:
     """Start state of the rig: pad wrench, multipliers and configuration.
 
     ``linearization="design"`` (:attr:`Suspension.equilibrium` is None):
@@ -620,7 +630,8 @@ def rig_start(sus):
     return wrench, sus.equilibrium.lam, sus.equilibrium.cfg
 
 
-def case_loads(sus, case, amplitude, wrench):
+def case_loads(sus: Suspension, case: str, amplitude: float,
+               wrench: dict) -> Callable[[float], list[PointLoad]]:
     """Dead loads of a load case as a function of the load factor.
 
     Parameters
@@ -662,12 +673,13 @@ def case_loads(sus, case, amplitude, wrench):
     return at
 
 
-def side_load(case, side, value):
+def side_load(case: str, side: str,
+              value: float | np.ndarray) -> float | np.ndarray:
     """The case's input as seen by one side (opposite travel flips it)."""
     return value * _SIGN[side] if case == "opposite_travel" else value
 
 
-def linear_wheel_rate(sus, case="parallel_travel"):
+def linear_wheel_rate(sus: Suspension, case: str = "parallel_travel") -> float:
     """Wheel rate of the linear model at the operating point (Eq. 4 at the
     design pose, the full tangent at the equilibrium,
     :meth:`Suspension.assemble`) [N/m]: pad force over wheel-centre
@@ -685,7 +697,8 @@ def linear_wheel_rate(sus, case="parallel_travel"):
     return 1.0 / dz
 
 
-def zero_load_compliance(sus, case, wrench, lam0, eps=1e-7, start=None):
+def zero_load_compliance(sus: Suspension, case: str, wrench: dict, lam0: np.ndarray,
+                         eps: float = 1e-7, start: Configuration | None = None) -> dict:
     """Exact tangent of a force case at zero load increment: toe and camber
     per unit input, left side [rad/N or rad/(N m)].
 
@@ -784,9 +797,12 @@ def _header(free, wrench, method, n_increments, strut_mount, linearization):
     return out
 
 
-def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=2000.0,
-                  mz=100.0, cases=tuple(LOAD_CASES), method="incremental",
-                  strut_mount="point", linearization="design"):
+def spmd_analysis(vehicle: dict | None = None, *, n_increments: int = 50,
+                  travel: float = 0.080, fx: float = 2000.0, fy: float = 2000.0,
+                  mz: float = 100.0, cases: Sequence[str] = tuple(LOAD_CASES),
+                  method: str = "incremental", strut_mount: str = "point",
+                  linearization: str = "design") -> dict:
+    # Long only by its docstring (the result's keys); the body is ~20 lines.
     """Run the SPMD load cases and return their curves (JSON-able).
 
     Each case sweeps its input from ``-amplitude`` to ``+amplitude`` as two
@@ -838,24 +854,18 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
         layout) and ``static_travel_mm`` (wheel-centre travel from the design
         position to the start, left side) is added.
     """
-    unknown = [c for c in cases if c not in LOAD_CASES]
-    if unknown:
-        raise SpmdError(f"unknown load case {unknown[0]!r}: allowed {', '.join(LOAD_CASES)}")
-    for name, val in (("travel", travel), ("fx", fx), ("fy", fy), ("mz", mz)):
-        if not (np.isfinite(val) and val > 0):
-            raise SpmdError(f"{name} = {val!r}: must be a finite number > 0")
+    _check_analysis(cases, travel, fx, fy, mz)
     free = spmd_model(vehicle, strut_mount=strut_mount, linearization=linearization)
     rigs = {False: (free, *rig_start(free))}
     out = _header(free, rigs[False][1], method, n_increments, strut_mount, linearization)
     for case in cases:
-        desc, inp, unit = LOAD_CASES[case]
         travel_case = case in TRAVEL_CASES
         if not travel_case and True not in rigs:
             # The force cases need the wheel held up: same vehicle, plus
             # the tire's vertical spring (unloaded at the start, which it keeps).
             supported = spmd_model(free.vehicle, True, strut_mount, linearization)
             rigs[True] = (supported, *rig_start(supported))
-        sus, wrench, lam0, start = rigs[not travel_case]
+        sus = rigs[not travel_case][0]
         if travel_case:
             rate = linear_wheel_rate(sus, case)
             out["linear_wheel_rate_N_per_mm"][case] = rate / 1e3
@@ -863,33 +873,59 @@ def spmd_analysis(vehicle=None, *, n_increments=50, travel=0.080, fx=2000.0, fy=
         else:
             amplitude = {"longitudinal_force": fx, "lateral_force": fy,
                          "aligning_torque": mz}[case]
-        alpha, configs = _solve_case(sus, case, amplitude, n_increments, method, wrench, lam0,
-                                     start)
-        load = alpha * amplitude
-        entry = {"description": desc, "input": inp, "unit": unit, "amplitude": amplitude,
-                 "load": load.tolist()}
-        if not travel_case:
-            # The exact tangent at zero load, next to the np.gradient curves
-            # (whose zero-load value carries the sweep's discretization).
-            tag = "kN" if unit == "N" else "100Nm"
-            per = 1e3 if unit == "N" else 1e2
-            c = zero_load_compliance(sus, case, wrench, lam0, start=start)
-            entry["zero_load_compliance"] = {
-                f"steer_deg_per_{tag}": math.degrees(c["toe"]) * per,
-                f"camber_deg_per_{tag}": math.degrees(c["camber"]) * per}
-        for side in SIDES:
-            rows = [_metrics(sus, c, side, start) for c in configs]
-            curves = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-            own = side_load(case, side, load)
-            curves["load"] = own
-            if travel_case:
-                curves["wheel_rate_N_per_mm"] = np.gradient(own, curves["travel_mm"])
-            else:
-                per = own / (1e3 if unit == "N" else 1e2)
-                tag = "kN" if unit == "N" else "100Nm"
-                curves[f"compliance_steer_deg_per_{tag}"] = np.gradient(curves["toe_deg"], per)
-                curves[f"compliance_camber_deg_per_{tag}"] = np.gradient(curves["camber_deg"],
-                                                                         per)
-            entry[side] = {k: np.asarray(v, float).tolist() for k, v in curves.items()}
-        out["cases"][case] = entry
+        out["cases"][case] = _case_entry(rigs[not travel_case], case, amplitude, n_increments,
+                                         method)
     return out
+
+
+def _check_analysis(cases, travel, fx, fy, mz):
+    """Refuse unknown load cases and amplitudes that are not finite and > 0."""
+    unknown = [c for c in cases if c not in LOAD_CASES]
+    if unknown:
+        raise SpmdError(f"unknown load case {unknown[0]!r}: allowed {', '.join(LOAD_CASES)}")
+    for name, val in (("travel", travel), ("fx", fx), ("fy", fy), ("mz", mz)):
+        if not (np.isfinite(val) and val > 0):
+            raise SpmdError(f"{name} = {val!r}: must be a finite number > 0")
+
+
+def _case_entry(rig, case, amplitude, n_increments, method):
+    """Result entry of one load case on ``rig`` = (suspension, start wrench,
+    multipliers, start configuration) swept to ``+-amplitude``."""
+    sus, wrench, lam0, start = rig
+    desc, inp, unit = LOAD_CASES[case]
+    alpha, configs = _solve_case(sus, case, amplitude, n_increments, method, wrench, lam0,
+                                 start)
+    load = alpha * amplitude
+    entry = {"description": desc, "input": inp, "unit": unit, "amplitude": amplitude,
+             "load": load.tolist()}
+    if case not in TRAVEL_CASES:
+        # The exact tangent at zero load, next to the np.gradient curves
+        # (whose zero-load value carries the sweep's discretization).
+        tag = "kN" if unit == "N" else "100Nm"
+        per = 1e3 if unit == "N" else 1e2
+        c = zero_load_compliance(sus, case, wrench, lam0, start=start)
+        entry["zero_load_compliance"] = {
+            f"steer_deg_per_{tag}": math.degrees(c["toe"]) * per,
+            f"camber_deg_per_{tag}": math.degrees(c["camber"]) * per}
+    for side in SIDES:
+        entry[side] = _side_curves(sus, case, unit, configs, side, start, load)
+    return entry
+
+
+def _side_curves(sus, case, unit, configs, side, start, load):
+    """Curves of one side along the sweep: :func:`_metrics`, the side's own
+    input ``load`` [N or N m], and the wheel rate [N/mm] (travel) or the
+    compliance steer and camber [deg/kN or deg/100 N m] (force cases)."""
+    rows = [_metrics(sus, c, side, start) for c in configs]
+    curves = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    own = side_load(case, side, load)
+    curves["load"] = own
+    if case in TRAVEL_CASES:
+        curves["wheel_rate_N_per_mm"] = np.gradient(own, curves["travel_mm"])
+    else:
+        per = own / (1e3 if unit == "N" else 1e2)
+        tag = "kN" if unit == "N" else "100Nm"
+        curves[f"compliance_steer_deg_per_{tag}"] = np.gradient(curves["toe_deg"], per)
+        curves[f"compliance_camber_deg_per_{tag}"] = np.gradient(curves["camber_deg"],
+                                                                 per)
+    return {k: np.asarray(v, float).tolist() for k, v in curves.items()}
