@@ -200,3 +200,54 @@ def test_check_steps_limits():
         check_steps(rows * 1e-3 * 1.01, 1e-3, 100)
     with pytest.raises(CliError, match="inf steps"):
         check_steps(1e308, 1e-300, 1)
+
+
+def test_validate_lists_algebraic_loops(tmp_path):
+    """validate's loop report is the master's plan: a self-loop through a
+    direct-feedthrough FMU is listed, one through a state output is not."""
+    from test_plan import FEEDTHROUGH, STATE, _system
+
+    from orchestrator.commands.validate import algebraic_loops
+
+    system, _ = _system(tmp_path, {"a": STATE, "b": FEEDTHROUGH},
+                        [("a", "y", "a", "u"), ("b", "y", "b", "u")])
+    assert algebraic_loops(system) == ["b"]
+    (tmp_path / "2").mkdir()
+    system, _ = _system(tmp_path / "2", {"a": STATE, "b": FEEDTHROUGH}, [("a", "y", "b", "u")])
+    assert algebraic_loops(system) == []
+
+
+def test_validate_leaves_nothing_behind(fmu_dir, tmp_path):
+    """validate unpacks an .ssp into a temporary folder and removes it:
+    nothing in the FMU cache, nothing left in TMPDIR."""
+    ssp = tmp_path / "s.ssp"
+    res = shimmy("export-ssp", "--fmu-dir", fmu_dir, ssp, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    cache, tmp = tmp_path / "cache", tmp_path / "tmp"
+    cache.mkdir()
+    tmp.mkdir()
+    env = dict(os.environ, PYTHONWARNINGS="ignore", SHIMMY_CACHE_DIR=str(cache), TMPDIR=str(tmp))
+    res = subprocess.run([sys.executable, "-m", "orchestrator.cli", "validate", "--json",
+                          str(ssp)], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["algebraic_loops"] == []
+    assert list(cache.iterdir()) == [] and list(tmp.iterdir()) == []
+
+
+def test_validate_refuses_an_archive_too_large_to_unpack(tmp_path, monkeypatch):
+    """The unpacked size (the zip directory's file sizes) is checked before
+    anything is unpacked."""
+    import zipfile
+
+    from orchestrator.commands import CliError
+    from orchestrator.commands import validate
+
+    path = tmp_path / "big.ssp"
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", "x" * 5000)  # 5 kB unpacked, tiny packed
+    monkeypatch.setattr(validate, "MAX_EXTRACT_BYTES", 4000)
+    with pytest.raises(CliError, match=r"big\.ssp: unpacks to 5e-06 GB: allowed at most"):
+        validate._check_archive(str(path))
+    monkeypatch.setattr(validate, "MAX_EXTRACT_BYTES", 5000)
+    validate._check_archive(str(path))  # at the limit: allowed

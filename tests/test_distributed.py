@@ -254,3 +254,35 @@ def test_unreachable_scheduler_is_a_clear_error(monkeypatch):
 
     with pytest.raises(DistributedError, match="cannot connect to the dask scheduler"):
         run_tasks(poly, [1.0], scheduler="tcp://127.0.0.1:9", progress=False)
+
+
+def test_scheduler_session_honours_workers():
+    """--workers N gives one local cluster of exactly N workers for the
+    whole command, closed on exit; --serial and no option are unchanged."""
+    import argparse
+
+    from orchestrator.cosim.distributed import scheduler_session
+
+    p = add_scheduler_options(argparse.ArgumentParser())
+    with scheduler_session(p.parse_args(["--serial"])) as s:
+        assert s == "serial"
+    with scheduler_session(p.parse_args([])) as s:
+        assert s is None
+    with scheduler_session(p.parse_args(["--workers", "1"])) as client:
+        assert len(client.scheduler_info()["workers"]) == 1
+        assert run_tasks(poly, [1.0, 2.0], scheduler=client, progress=False) == \
+            [poly(1.0), poly(2.0)]
+    assert client.status in ("closed", "closing")
+
+
+def test_failed_task_is_quiet_unless_verbose(capfd):
+    """A task that raises on a local cluster is reported once, by TaskError:
+    no dask ERROR log lines on stderr (the workers' included) by default."""
+    from orchestrator.cosim.distributed import set_verbose
+
+    set_verbose(False)
+    with pytest.raises(TaskError):
+        run_tasks(always_fails, range(4), scheduler=None, workers=1, retries=0,
+                  progress=False, label="run-up cases")
+    err = capfd.readouterr().err
+    assert "ERROR" not in err and "distributed." not in err, err
