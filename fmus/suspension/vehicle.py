@@ -18,6 +18,7 @@ import os
 import re
 from dataclasses import dataclass
 from importlib import resources
+from typing import Any
 
 from ..framework.files import atomic_write_text
 
@@ -82,6 +83,7 @@ _PARTS = {
 
 
 def _schema():
+    # Long because it is the data set's table, one Field per key, in file order.
     f = [Field("vehicle.name", "str", "", 0, 0, "")]
     hp = {
         "wheel_centre": CHRONO, "lower_arm_front_bush": CHRONO,
@@ -170,12 +172,12 @@ def _schema():
 SCHEMA: dict[str, Field] = _schema()
 
 
-def default_vehicle_path():
+def default_vehicle_path() -> str:
     """Path of the shipped default data set."""
     return str(resources.files(__package__).joinpath(DEFAULT_FILE))
 
 
-def get(data, key):
+def get(data: dict, key: str) -> Any:
     """Value at a dotted key."""
     node = data
     for part in key.split("."):
@@ -183,7 +185,7 @@ def get(data, key):
     return node
 
 
-def set_value(data, key, value):
+def set_value(data: dict, key: str, value: Any) -> dict:
     """Copy of ``data`` with a dotted key replaced (validated)."""
     data = copy.deepcopy(data)
     *path, last = key.split(".")
@@ -256,7 +258,7 @@ def _check_value(where, fld, v):
             bad(f"out of range: allowed {_range(fld)}")
 
 
-def validate(data, where="vehicle data"):
+def validate(data: dict, where: str = "vehicle data") -> dict:
     """Check keys, types and ranges; raise :class:`VehicleError`."""
     flat = flatten(data)
     for k in flat:
@@ -289,7 +291,7 @@ def validate(data, where="vehicle data"):
     return data
 
 
-def load_vehicle(path=None):
+def load_vehicle(path: str | os.PathLike | None = None) -> dict:
     """Load and validate a vehicle TOML file (default: the shipped one).
 
     Raises
@@ -313,7 +315,7 @@ def load_vehicle(path=None):
     return validate(data, where=f"vehicle file {path!r}")
 
 
-def default_vehicle():
+def default_vehicle() -> dict:
     """The shipped default data set (validated).
 
     Inside a built FMU it is read from the JSON copy the build bakes next to
@@ -338,7 +340,7 @@ def _fmt(v):
     return repr(float(v))
 
 
-def to_toml(data, header=""):
+def to_toml(data: dict, header: str = "") -> str:
     """Commented TOML text of a data set: unit, source and meaning per key."""
     lines = [f"# {h}" for h in header.splitlines()] + ([""] if header else [])
     section = None
@@ -353,7 +355,7 @@ def to_toml(data, header=""):
     return "\n".join(lines) + "\n"
 
 
-def dump_vehicle(path, data=None):
+def dump_vehicle(path: str | os.PathLike, data: dict | None = None) -> None:
     """Write the data set (default: the shipped one, verbatim) to ``path``."""
     if data is None:
         with open(default_vehicle_path()) as fh:
