@@ -82,9 +82,11 @@ vertical at the contact patch.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["REAL_PARAMETERS", "PARAMETER_NAMES", "INPUTS", "OUTPUTS", "EXOGENOUS", "LINEAR_OUTPUTS",
            "DIRECT_DEPENDENCIES", "SIDES", "SPIN_MODES", "TireError", "TireModel", "LinearTire",
@@ -192,7 +194,7 @@ DIRECT_DEPENDENCIES = {
 }
 
 
-def side_sign(side):
+def side_sign(side: str) -> float:
     """+1 for the left wheel, -1 for the right (mirror about the x-z plane)."""
     if side not in SIDES:
         raise TireError(f"side = {side!r} is not allowed: one of 'left', 'right'")
@@ -215,7 +217,8 @@ def _cs(d, h):
     return math.cosh(w * h), math.sinh(w * h) / w
 
 
-def expm2(a, r, b, h):
+def expm2(a: float, r: float, b: float,
+          h: float) -> tuple[float, float, float, float]:
     """Closed-form ``expm([[-a, r], [-b, 0]] h)`` as ``(e11, e12, e21, e22)``.
 
     Cayley-Hamilton: with ``mu = -a/2`` and ``d = mu^2 - r b``,
@@ -293,10 +296,12 @@ class TireModel:
 
     # state = (q, omega, y_c, phi)
     @staticmethod
-    def initial_state():
+    def initial_state() -> tuple[float, float, float, float]:
         return (0.0, 0.0, 0.0, 0.0)
 
-    def unbalance(self, phi, speed, acceleration, sin=np.sin, cos=np.cos):
+    def unbalance(self, phi: float | np.ndarray, speed: float | np.ndarray,
+                  acceleration: float | np.ndarray, sin: Callable = np.sin,
+                  cos: Callable = np.cos) -> tuple:
         """``(F_unb_x, F_unb_z, M_unb_x, M_unb_z, F_rfv)`` at wheel angle
         ``phi`` [rad], speed [m/s] and acceleration [m/s2] (scalars or numpy
         arrays; the FMU passes ``math.sin``, ``math.cos`` for plain floats,
@@ -314,7 +319,7 @@ class TireModel:
         frv = self.rfv * cos(phi + self.ph_r)
         return fx, fz, mx, mz, frv
 
-    def outputs(self, state, u):
+    def outputs(self, state: tuple, u: dict) -> dict[str, float]:
         """Output name -> value for ``state`` and the input mapping ``u``."""
         q, om, yc, phi = state
         defl_x = q - u["x_wc"]
@@ -341,7 +346,7 @@ class TireModel:
             "Fz_total": self.Fz0 + Fz,
         }
 
-    def step(self, state, u, h):
+    def step(self, state: tuple, u: dict, h: float) -> tuple[float, float, float, float]:
         """State after ``h`` seconds with the inputs ``u`` held (exact for a
         constant speed; mid-step speed for the slip rates in a ramp)."""
         q, om, yc, phi = state
@@ -429,10 +434,21 @@ def linearize(params: dict, speed: float = 0.0) -> "LinearTire":
     B[yc, I["y_wc"]] = c
     B[yc, I["camber"]] = -c * m.s * m.r_l
     B[yc, I["toe"]] = -m.s * speed
-    # outputs
+    _output_matrices(m, C, D, q, yc, I, O)
+    return LinearTire(A, B, C, D, states, ins, outs, speed, m.side)
+
+
+def _output_matrices(m: TireModel, C: np.ndarray, D: np.ndarray, q: int, yc: int,
+                     I: dict, O: dict) -> None:
+    """Fill ``C`` and ``D`` of :func:`linearize` in place: ``Fx = k_x (q -
+    x_wc) + Fx_ext + F_unb_x``; ``Fy = k_y (y_c - y_wc + s r_l camber)``
+    with ``Mx = r_l Fy + M_unb_x`` and ``Mz = -t_p Fy + M_unb_z``;
+    ``Fz = k_z (z_road - z_wc) + c_z (zdot_road - vz_wc) + F_unb_z + F_rfv``
+    [N, N m]. ``q``, ``yc``: state indices; ``I``, ``O``: input and output
+    name -> index."""
     C[O["Fx"], q], D[O["Fx"], I["x_wc"]] = m.kx, -m.kx
     D[O["Fx"], I["Fx_ext"]] = D[O["Fx"], I["F_unb_x"]] = 1.0
-    fy = np.zeros(n), np.zeros(len(ins))
+    fy = np.zeros(C.shape[1]), np.zeros(D.shape[1])
     fy[0][yc] = m.ky
     fy[1][I["y_wc"]], fy[1][I["camber"]] = -m.ky, m.ky * m.s * m.r_l
     for name, gain in (("Fy", 1.0), ("Mx", m.r_l), ("Mz", -m.tp)):
@@ -442,10 +458,10 @@ def linearize(params: dict, speed: float = 0.0) -> "LinearTire":
     D[O["Fz"], I["z_road"]], D[O["Fz"], I["z_wc"]] = m.kz, -m.kz
     D[O["Fz"], I["zdot_road"]], D[O["Fz"], I["vz_wc"]] = m.cz, -m.cz
     D[O["Fz"], I["F_unb_z"]] = D[O["Fz"], I["F_rfv"]] = 1.0
-    return LinearTire(A, B, C, D, states, ins, outs, speed, m.side)
 
 
-def unbalance_excitation(params, t, speed, acceleration=0.0):
+def unbalance_excitation(params: dict, t: ArrayLike, speed: float,
+                         acceleration: float = 0.0) -> dict[str, np.ndarray]:
     """The exogenous unbalance signals of :func:`linearize` at times ``t``
     [s] for the speed ``V(t) = speed + acceleration t`` (wheel angle 0 at
     ``t = 0``), exactly as the FMU produces them.
