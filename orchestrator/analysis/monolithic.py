@@ -49,9 +49,12 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 from fmus.steering import steering as steering_physics
 from fmus.steering.interface import PARAMETER_FIELDS
@@ -62,6 +65,9 @@ from fmus.suspension.steering_gear import GearParameters, with_steering_gear
 from fmus.tire import tire as tire_physics
 from orchestrator.shimmy.parameters import component_parameters
 from orchestrator.shimmy.system import case_parameters
+
+if TYPE_CHECKING:  # at run time python-control is imported where it is used
+    import control
 
 __all__ = ["MonolithicError", "linear_system", "exogenous_signals", "simulate", "SIDES",
            "label", "unlabel", "foh_discretization", "march", "lti_response",
@@ -87,7 +93,58 @@ def _speed(case):
     return float(road.get("speed", 120 / 3.6))
 
 
-def linear_system(vehicle=None, case=None, speed=None, outputs=None):
+def _component_systems(control, vehicle: dict | None, case: dict,
+                       V: float) -> tuple[list, list[str]]:
+    """The components' LTI systems at speed ``V`` [m/s] (suspension with the
+    steering gear, the two tires, the upper steering column) and all their
+    outputs as ``instance.variable``."""
+    gp = component_parameters("Suspension", vehicle, case.get("suspension", {}))
+    sus_ss = with_steering_gear(state_space_matrices(build_suspension(vehicle, "rolling")),
+                                GearParameters(**{f: gp[n] for n, f in GEAR_FIELDS.items()}))
+    systems = [_ss(control, sus_ss.A, sus_ss.B, sus_ss.C, sus_ss.D, sus_ss.inputs,
+                   sus_ss.outputs, "suspension")]
+    for side in SIDES:
+        p = component_parameters("Tire", vehicle, case.get(f"tire_{side}", {}))
+        p["side"] = side
+        lt = tire_physics.linearize(p, V)
+        systems.append(_ss(control, lt.A, lt.B, lt.C, lt.D, lt.inputs, lt.outputs,
+                           f"tire_{side}"))
+    sp = component_parameters("Steering", vehicle, case.get("steering", {}))
+    st = steering_physics.upper_state_space(
+        steering_physics.SteeringParameters(**{f: sp[n] for n, f in PARAMETER_FIELDS.items()}))
+    systems.append(_ss(control, st.A, st.B, st.C, st.D, st.inputs, st.outputs, "steering"))
+    outputs = ([f"suspension.{o}" for o in sus_ss.outputs]
+               + [f"tire_{s}.{o}" for s in SIDES for o in tire_physics.LINEAR_OUTPUTS]
+               + [f"steering.{o}" for o in st.outputs])
+    return systems, outputs
+
+
+def _connections() -> list[list[str]]:
+    """``[input, output]`` pairs of :func:`orchestrator.system.shimmy_system`."""
+    conn = []
+    for side in SIDES:
+        t = f"tire_{side}"
+        for o, i in (("x", "x_wc"), ("y", "y_wc"), ("z", "z_wc"), ("vz", "vz_wc"),
+                     ("toe", "toe"), ("camber", "camber")):
+            conn.append([f"{t}.{i}", f"suspension.{o}_{side}"])
+        for f in ("Fx", "Fy", "Fz", "Mx", "My", "Mz"):
+            conn.append([f"suspension.{f}_{side}", f"{t}.{f}"])
+    conn += [["steering.column_angle", "suspension.column_angle"],
+             ["steering.column_rate", "suspension.column_rate"],
+             ["suspension.column_torque", "steering.column_torque"]]
+    return conn
+
+
+def _road_name(n: str) -> str:
+    """A tire's road input under the road's own name (``road.z_left``...)."""
+    inst, var = n.split(".", 1)
+    side = inst.split("_")[-1]
+    return {"z_road": f"road.z_{side}", "zdot_road": f"road.zdot_{side}"}.get(var, n)
+
+
+def linear_system(vehicle: dict | None = None, case: dict | None = None,
+                  speed: float | None = None,
+                  outputs: list[str] | None = None) -> control.StateSpace:
     """The interconnected LTI system of the shimmy case.
 
     Parameters
@@ -113,68 +170,35 @@ def linear_system(vehicle=None, case=None, speed=None, outputs=None):
     V = _speed(case) if speed is None else float(speed)
     if not (math.isfinite(V) and V >= 0):
         raise MonolithicError(f"speed = {V!r} m/s: allowed >= 0")
-    gp = component_parameters("Suspension", vehicle, case.get("suspension", {}))
-    sus_ss = with_steering_gear(state_space_matrices(build_suspension(vehicle, "rolling")),
-                                GearParameters(**{f: gp[n] for n, f in GEAR_FIELDS.items()}))
-    systems = [_ss(control, sus_ss.A, sus_ss.B, sus_ss.C, sus_ss.D, sus_ss.inputs,
-                   sus_ss.outputs, "suspension")]
-    for side in SIDES:
-        p = component_parameters("Tire", vehicle, case.get(f"tire_{side}", {}))
-        p["side"] = side
-        lt = tire_physics.linearize(p, V)
-        systems.append(_ss(control, lt.A, lt.B, lt.C, lt.D, lt.inputs, lt.outputs,
-                           f"tire_{side}"))
-    sp = component_parameters("Steering", vehicle, case.get("steering", {}))
-    st = steering_physics.upper_state_space(
-        steering_physics.SteeringParameters(**{f: sp[n] for n, f in PARAMETER_FIELDS.items()}))
-    systems.append(_ss(control, st.A, st.B, st.C, st.D, st.inputs, st.outputs, "steering"))
-
-    conn = []
-    for side in SIDES:
-        t = f"tire_{side}"
-        for o, i in (("x", "x_wc"), ("y", "y_wc"), ("z", "z_wc"), ("vz", "vz_wc"),
-                     ("toe", "toe"), ("camber", "camber")):
-            conn.append([f"{t}.{i}", f"suspension.{o}_{side}"])
-        for f in ("Fx", "Fy", "Fz", "Mx", "My", "Mz"):
-            conn.append([f"suspension.{f}_{side}", f"{t}.{f}"])
-    conn += [["steering.column_angle", "suspension.column_angle"],
-             ["steering.column_rate", "suspension.column_rate"],
-             ["suspension.column_torque", "steering.column_torque"]]
+    systems, all_outputs = _component_systems(control, vehicle, case, V)
     inputs = []
     for side in SIDES:
         t = f"tire_{side}"
         inputs += [f"{t}.z_road", f"{t}.zdot_road"] + [f"{t}.{x}" for x in TIRE_EXOGENOUS]
-    if outputs is None:
-        outputs = ([f"suspension.{o}" for o in sus_ss.outputs]
-                   + [f"tire_{s}.{o}" for s in SIDES for o in tire_physics.LINEAR_OUTPUTS]
-                   + [f"steering.{o}" for o in st.outputs])
+    outputs = all_outputs if outputs is None else outputs
     with warnings.catch_warnings():
         # Unused tire signals (e.g. steering-wheel angle not fed back) are expected.
         warnings.simplefilter("ignore", UserWarning)
-        sys = control.interconnect(systems, connections=conn, inplist=inputs,
+        sys = control.interconnect(systems, connections=_connections(), inplist=inputs,
                                    outlist=list(outputs), name="shimmy")
-    # Present the road inputs under the road's own names.
-    names = []
-    for n in inputs:
-        inst, var = n.split(".", 1)
-        side = inst.split("_")[-1]
-        names.append({"z_road": f"road.z_{side}", "zdot_road": f"road.zdot_{side}"}.get(var, n))
-    # python-control forbids "." in signal names: "instance:variable".
-    return control.ss(sys.A, sys.B, sys.C, sys.D, inputs=[label(n) for n in names],
+    # Present the road inputs under the road's own names; python-control
+    # forbids "." in signal names: "instance:variable".
+    return control.ss(sys.A, sys.B, sys.C, sys.D, inputs=[label(_road_name(n)) for n in inputs],
                       outputs=[label(n) for n in outputs], name="shimmy")
 
 
-def label(name):
+def label(name: str) -> str:
     """python-control signal label of ``instance.variable``."""
     return name.replace(".", ":", 1)
 
 
-def unlabel(sig):
+def unlabel(sig: str) -> str:
     """``instance.variable`` of a python-control signal label."""
     return sig.replace(":", ".", 1)
 
 
-def exogenous_signals(t, vehicle=None, case=None):
+def exogenous_signals(t: ArrayLike, vehicle: dict | None = None,
+                      case: dict | None = None) -> dict[str, np.ndarray]:
     """Exogenous inputs of :func:`linear_system` at times ``t`` [s]: road
     heights and rates (from the same road module and parameters as the Road
     FMU) and the tires' unbalance signals."""
@@ -207,7 +231,8 @@ def exogenous_signals(t, vehicle=None, case=None):
 MODAL_CONDITION_LIMIT = 1e6
 
 
-def foh_discretization(A, B, h: float, substeps: int) -> tuple[np.ndarray, np.ndarray]:
+def foh_discretization(A: np.ndarray, B: np.ndarray, h: float,
+                       substeps: int) -> tuple[np.ndarray, np.ndarray]:
     """Exact discretization over one output step of ``substeps`` sub-steps
     with the input linear between samples (first-order hold).
 
@@ -343,7 +368,8 @@ def march(Phi: np.ndarray, Gamma: np.ndarray, W: np.ndarray, C: np.ndarray) -> n
     return M @ Z.view(np.float64).T
 
 
-def lti_response(A, B, C, D, U: np.ndarray, h: float, substeps: int) -> np.ndarray:
+def lti_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, U: np.ndarray,
+                 h: float, substeps: int) -> np.ndarray:
     """Response from a zero state to inputs linear between their samples,
     at every ``substeps``-th sample.
 
@@ -383,8 +409,11 @@ def _positive_integer(x) -> bool:
         return False
 
 
-def simulate(vehicle=None, case=None, stop_time=10.0, step=1e-3, start_time=0.0,
-             substeps=4, outputs=None, extra_inputs=None):
+def simulate(vehicle: dict | None = None, case: dict | None = None, stop_time: float = 10.0,
+             step: float = 1e-3, start_time: float = 0.0, substeps: int = 4,
+             outputs: list[str] | None = None,
+             extra_inputs: Callable[[np.ndarray], dict] | None = None
+             ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Simulate the monolithic model on the grid ``t0 + n h``.
 
     The exogenous signals are sampled ``substeps`` times per step and held
