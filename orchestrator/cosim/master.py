@@ -89,7 +89,15 @@ output interval must be multiples of every macro step.
 Recording and failures
 ----------------------
 Selected outputs are recorded every ``output_interval`` (a multiple of the
-step) into a preallocated array.  A recorded output with direct
+step; another interval is refused with a :class:`MasterError`) into a
+preallocated array.  With ``keep`` the rows stream instead: they go into a
+block of ``RECORD_BLOCK`` rows, which is appended to a temporary CSV
+(:class:`~orchestrator.cosim.result.CsvSpool`, in ``spool_dir``) whenever it
+is full and when the run ends, however it ends; in memory stay only the
+times and the ``keep`` columns (full rate, float64: 8 bytes per column and
+row, so a summary or a spectrum computed from them is the one of the full
+table).  The memory of a run then no longer grows with its length but for
+those columns; the result's ``csv_file`` is the whole table.  A recorded output with direct
 feedthrough is consistent with the inputs at the recording time
 (``consistent_outputs``, default): an FMU that was read before all its
 sources had stepped (Jacobi; in Gauss-Seidel the Suspension, whose tie-rod
@@ -194,6 +202,7 @@ from orchestrator.cosim.plan import (  # noqa: F401 - re-exported for callers
     held_input_points,
 )
 from orchestrator.cosim.result import (  # noqa: F401 - re-exported
+    CsvSpool,
     Divergence,
     Failure,
     Interruption,
@@ -238,6 +247,12 @@ DIVERGENCE_WINDOW = 5
 DIVERGENCE_GROWTH = 4.0
 DIVERGENCE_STREAK = 4
 DIVERGENCE_TRANSIENT = 4
+
+#: Rows of the recording block of a streamed run (module docstring,
+#: "Recording and failures"): large enough that formatting and writing a
+#: block costs little per row, small enough (~0.4 MB for the shipped
+#: system's 48 outputs) not to matter in memory.
+RECORD_BLOCK = 1024
 
 
 class _Diverged(Exception):
@@ -433,6 +448,16 @@ class _Unit:
         self.rf_uptr = self.rf_u.ctypes.data_as(dptr)
 
 
+def _kept(keep: list, columns: list) -> list:
+    """The ``keep`` names (each once, in the given order), all recorded
+    outputs; raises :class:`MasterError`."""
+    names = list(dict.fromkeys(keep))
+    unknown = [n for n in names if n not in columns]
+    if unknown:
+        raise MasterError(f"keep: {', '.join(unknown)}: not a recorded output")
+    return names
+
+
 def _read_models(system) -> tuple[dict, dict]:
     """Component name -> ModelDescription, and -> absolute FMU path (each
     file read once); raises :class:`MasterError`."""
@@ -504,6 +529,15 @@ class Master:
         "Divergence").
     divergence : bool, optional
         True (default): watch the outputs for divergence.
+    keep : list of str, optional
+        Stream the recording (see "Recording and failures") and hold in
+        memory only these recorded outputs (``instance.variable``, e.g. what
+        a summary needs); the others are in the result's ``csv_file``.
+        Default None: every recorded output in memory, nothing streamed.
+    spool_dir : str, optional
+        Folder of the streamed CSV's temporary folder (default: the system's
+        temporary folder); on the result folder's file system
+        :meth:`Result.write` links the file instead of copying it.
     """
     def __init__(self, system: System, step: float | None = None,
                  start_time: float | None = None, stop_time: float | None = None,
@@ -512,7 +546,8 @@ class Master:
                  output_interval: float | None = None, unzip_dir: str | None = None,
                  order: list | None = None, input_derivatives: bool = True,
                  consistent_outputs: bool = True, bounds: dict | None = None,
-                 divergence: bool = True):
+                 divergence: bool = True, keep: list | None = None,
+                 spool_dir: str | os.PathLike | None = None):
         self._closed = True  # nothing to close until the FMUs are extracted
         self.system = system
         mds, sources = _read_models(system)
@@ -528,6 +563,8 @@ class Master:
         self.degree, self.lcm, self.loops = plan.degree, plan.lcm, plan.loops
         self.columns, self.rec_cols = plan.columns, plan.rec_cols
         self.stride, self.output_interval = plan.stride, plan.output_interval
+        self.keep = None if keep is None else _kept(keep, self.columns)
+        self.spool_dir = spool_dir
         self._own_dir = unzip_dir is None
         self.units = []
         self._unzip_root = unzip_dir or tempfile.mkdtemp(prefix="shimmy-master-")
@@ -576,8 +613,17 @@ class Master:
             u.allocate_refresh(self.G_rec)
         n_rows = self.n_steps // self.stride + 1
         self.rec_t = np.zeros(n_rows)
-        self.rec = np.zeros((n_rows, len(self.columns)))
-        self.rows = 0
+        if self.keep is None:
+            self.rec = np.zeros((n_rows, len(self.columns)))
+        else:
+            # a block of rows (the recording streams) and the kept columns
+            self.rec = np.zeros((min(n_rows, RECORD_BLOCK), len(self.columns)))
+            self.kept = np.zeros((n_rows, len(self.keep)))
+            self.keep_idx = np.array([self.columns.index(c) for c in self.keep],
+                                     dtype=np.intp)
+        self.rows = 0     # rows recorded
+        self.flushed = 0  # rows already in the spool (the block holds the rest)
+        self.spool = None
 
     def _watch_table(self, bounds: dict, enabled: bool) -> None:
         """Names and magnitude bounds of the columns of ``G`` and the
@@ -657,24 +703,32 @@ class Master:
         n_done = 0
         previous = self._install_handlers()
         try:
-            self._initialize()
-            n_done = self._loop(progress)
-        except _Fail as f:
-            failure = self._fmu_failure(f)
-            if self._stop[0]:
-                # the FMU failed because of the signal (e.g. an FMU that
-                # got it itself): report the interrupt, not its error
-                failure = Interruption("", f.t, f.function, "interrupted", "", [],
-                                       signal=self._stop[0])
-        except _Diverged as d:
-            other = "gauss-seidel" if self.algorithm == "jacobi" else "jacobi"
-            failure = Divergence("", d.t, "", "diverged", "", [], variable=d.variable,
-                                 value=d.value,
-                                 hint=f"try a smaller --step or --algorithm {other}")
-        except (_Interrupted, KeyboardInterrupt) as exc:
-            t = exc.t if isinstance(exc, _Interrupted) else self._now
-            sig = exc.signum if isinstance(exc, _Interrupted) else int(signal.SIGINT)
-            failure = Interruption("", t, "", "interrupted", "", [], signal=sig)
+            try:
+                self._open_spool()
+                self._initialize()
+                n_done = self._loop(progress)
+            except _Fail as f:
+                failure = self._fmu_failure(f)
+                if self._stop[0]:
+                    # the FMU failed because of the signal (e.g. an FMU that
+                    # got it itself): report the interrupt, not its error
+                    failure = Interruption("", f.t, f.function, "interrupted", "", [],
+                                           signal=self._stop[0])
+            except _Diverged as d:
+                other = "gauss-seidel" if self.algorithm == "jacobi" else "jacobi"
+                failure = Divergence("", d.t, "", "diverged", "", [], variable=d.variable,
+                                     value=d.value,
+                                     hint=f"try a smaller --step or --algorithm {other}")
+            except (_Interrupted, KeyboardInterrupt) as exc:
+                t = exc.t if isinstance(exc, _Interrupted) else self._now
+                sig = exc.signum if isinstance(exc, _Interrupted) else int(signal.SIGINT)
+                failure = Interruption("", t, "", "interrupted", "", [], signal=sig)
+            # the rows of the last block, whatever ended the run
+            failure = self._close_spool(failure)
+        except BaseException:
+            if self.spool is not None:
+                self.spool.remove()
+            raise
         finally:
             self._restore_handlers(previous)
             self._wall = _time.perf_counter() - t_wall
@@ -685,8 +739,46 @@ class Master:
         info["steps_done"] = n_done
         info["real_time_factor"] = (n_done * self.h / self._wall) if self._wall > 0 else None
         r = self.rows
-        return Result(self.rec_t[:r].copy(), list(self.columns), self.rec[:r].copy(),
-                      failure is None, failure, info)
+        if self.spool is None:
+            return Result(self.rec_t[:r].copy(), list(self.columns), self.rec[:r].copy(),
+                          failure is None, failure, info)
+        return Result(self.rec_t[:r].copy(), list(self.columns), self.kept[:r].copy(),
+                      failure is None, failure, info, kept=list(self.keep),
+                      csv_file=self.spool.path)
+
+    def _open_spool(self) -> None:
+        """The streamed CSV of a run with ``keep``; raises MasterError."""
+        if self.keep is None:
+            return
+        try:
+            self.spool = CsvSpool(self.columns, self.spool_dir)
+        except OSError as exc:
+            raise MasterError(f"cannot create the recording file in "
+                              f"{self.spool_dir or tempfile.gettempdir()}: {exc}") from None
+
+    def _flush(self, t: float) -> None:
+        """Append the block's rows to the spool; raises :class:`_Fail`."""
+        n = self.rows - self.flushed
+        try:
+            self.spool.append(self.rec_t[self.flushed:self.rows], self.rec[:n])
+        except OSError as exc:
+            raise _Fail(None, "recording", "error", t,
+                        f"cannot write {self.spool.path}: {exc}") from None
+        self.flushed = self.rows
+
+    def _close_spool(self, failure: Failure | None) -> Failure | None:
+        """Flush the last rows and close the spool; returns the failure of
+        the run (a write error if the run had none)."""
+        if self.spool is None:
+            return failure
+        try:
+            self._flush(self._now)
+            self.spool.close()
+        except (_Fail, OSError) as exc:
+            if failure is None:
+                failure = self._fmu_failure(exc) if isinstance(exc, _Fail) else Failure(
+                    "?", self._now, "recording", "error", str(exc), [])
+        return failure
 
     @property
     def _now(self) -> float:
@@ -853,7 +945,8 @@ class Master:
             _check(u.get_real(u.c, u.out_vr, u.n_out, u.g0_ptr), u, "fmi2GetReal", t)
 
     def _record(self, t):
-        row = self.rec[self.rows]
+        i = self.rows - self.flushed
+        row = self.rec[i]
         if self.refresh:
             g = self.G_rec
             g[:] = self.G[0]
@@ -872,6 +965,10 @@ class Master:
         g.take(self.rec_cols, out=row)
         self.rec_t[self.rows] = t
         self.rows += 1
+        if self.spool is not None:
+            row.take(self.keep_idx, out=self.kept[self.rows - 1])
+            if i + 1 == len(self.rec):
+                self._flush(t)
         # The sum is non-finite if an entry is (NaN, inf), or if finite
         # entries near 1e308 overflow it: the entries decide then.  row . row
         # would be cheaper but overflows (and warns) already from 1e154.
