@@ -30,9 +30,11 @@ the confidence interval ``+- sqrt(F(alpha; 1, f_e) V_e / n_eff)``,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import stats
 
 __all__ = ["TaguchiError", "l9", "l27", "is_orthogonal", "sn_ratio", "analyze",
@@ -43,7 +45,7 @@ class TaguchiError(ValueError):
     """Invalid array, responses or options."""
 
 
-def l9():
+def l9() -> np.ndarray:
     """L9(3^4), shape (9, 4), levels 1..3."""
     rows = []
     for a in range(3):
@@ -56,7 +58,7 @@ _L27 = ((1, 0, 0), (0, 1, 0), (1, 1, 0), (2, 1, 0), (0, 0, 1), (1, 0, 1), (2, 0,
         (0, 1, 1), (1, 1, 1), (2, 1, 1), (0, 2, 1), (1, 2, 1), (2, 2, 1))
 
 
-def l27():
+def l27() -> np.ndarray:
     """L27(3^13), shape (27, 13), levels 1..3 (generator of physics.md)."""
     rows = []
     for a in range(3):
@@ -66,7 +68,7 @@ def l27():
     return np.array(rows, dtype=int) + 1
 
 
-def is_orthogonal(array):
+def is_orthogonal(array: ArrayLike) -> bool:
     """True if every pair of columns contains each level pair equally often."""
     array = np.asarray(array)
     levels = np.unique(array)
@@ -80,7 +82,7 @@ def is_orthogonal(array):
     return True
 
 
-def sn_ratio(responses, goal="smaller"):
+def sn_ratio(responses: ArrayLike, goal: str = "smaller") -> np.ndarray:
     """S/N ratio [dB] per run (rows) over replicates (columns)."""
     y = np.atleast_2d(np.asarray(responses, dtype=float))
     if y.shape[0] == 1 and np.ndim(responses) == 1:
@@ -128,7 +130,7 @@ class TaguchiResult:
     mean: float
     values: np.ndarray = field(repr=False, default=None)
 
-    def as_dict(self):
+    def as_dict(self) -> dict:
         return {"sn": None if self.sn is None else self.sn.tolist(),
                 "level_means": {k: list(v) for k, v in self.level_means.items()},
                 "anova": self.anova, "optimum": self.optimum, "predicted": self.predicted,
@@ -137,8 +139,9 @@ class TaguchiResult:
                 "error_dof": self.error_dof, "mean": self.mean}
 
 
-def analyze(array, responses, goal="smaller", on="sn", factor_names=None, pool=True,
-            f_threshold=4.0, alpha=0.05):
+def analyze(array: ArrayLike, responses: ArrayLike, goal: str = "smaller", on: str = "sn",
+            factor_names: Sequence[str | None] | None = None, pool: bool = True,
+            f_threshold: float = 4.0, alpha: float = 0.05) -> TaguchiResult:
     """Taguchi analysis of an orthogonal-array experiment.
 
     Parameters
@@ -160,6 +163,37 @@ def analyze(array, responses, goal="smaller", on="sn", factor_names=None, pool=T
     alpha : float
         Significance of the confidence interval.
     """
+    X, Y, names = _checked_inputs(array, responses, on, factor_names)
+    N = X.shape[0]
+    sn, V, better = _observations(Y, goal, on)
+    r = V.shape[1]
+    m = float(V.mean())
+    ss_total = float(np.sum((V - m) ** 2))
+    dof_total = N * r - 1
+    rows, level_means = _factor_rows(X, V, names, m, better)
+    if pool:
+        _pool(rows, ss_total, dof_total, f_threshold)
+    ss_e, dof_e = _error(rows, ss_total, dof_total)
+    ve = ss_e / dof_e if dof_e > 0 else math.nan
+    out = _anova_table(rows, ss_total, dof_total, ss_e, dof_e, ve)
+    sig = [x for x in rows if not x["pooled"]]
+    optimum = {x["factor"]: x["_best"] for x in rows}
+    predicted = m + sum(level_means[x["factor"]][optimum[x["factor"]] - 1] - m for x in sig)
+    n_eff = N * r / (1 + sum(x["dof"] for x in sig))
+    if dof_e > 0 and ve >= 0:
+        ci = math.sqrt(stats.f.ppf(1 - alpha, 1, dof_e) * ve / n_eff)
+    else:
+        ci = math.nan
+    return TaguchiResult(sn=sn if on == "sn" else sn, level_means=level_means, anova=out,
+                         optimum=optimum, predicted=float(predicted),
+                         confidence_interval=ci, significant=[x["factor"] for x in sig],
+                         error_variance=ve, error_dof=dof_e, mean=m, values=V)
+
+
+def _checked_inputs(array, responses, on: str,
+                    factor_names) -> tuple[np.ndarray, np.ndarray, list]:
+    """The array (runs, columns), the responses (runs, replicates) and one
+    factor name per column, checked."""
     X = np.asarray(array)
     if X.ndim != 2 or not np.issubdtype(X.dtype, np.integer) or X.min() < 1:
         raise TaguchiError("array must be a 2-D integer array of levels 1..L")
@@ -177,19 +211,25 @@ def analyze(array, responses, goal="smaller", on="sn", factor_names=None, pool=T
         else list(factor_names)
     if len(names) != ncol:
         raise TaguchiError(f"{len(names)} factor names for {ncol} columns")
+    return X, Y, names
+
+
+def _observations(Y: np.ndarray, goal: str, on: str) -> tuple[np.ndarray, np.ndarray, object]:
+    """S/N ratios [dB] per run, the values the ANOVA works on (runs,
+    observations per run) and ``np.argmax`` or ``np.argmin``, whichever
+    picks the better level mean."""
     sn = sn_ratio(Y, goal)
     if on == "sn":
-        V = sn[:, None]
-        better = np.argmax  # S/N: larger is always better
-    else:
-        V = Y
-        if goal == "nominal":
-            raise TaguchiError("on='raw' with goal='nominal' needs a target: use on='sn'")
-        better = np.argmin if goal == "smaller" else np.argmax
-    r = V.shape[1]
-    m = float(V.mean())
-    ss_total = float(np.sum((V - m) ** 2))
-    dof_total = N * r - 1
+        return sn, sn[:, None], np.argmax  # S/N: larger is always better
+    if goal == "nominal":
+        raise TaguchiError("on='raw' with goal='nominal' needs a target: use on='sn'")
+    return sn, Y, np.argmin if goal == "smaller" else np.argmax
+
+
+def _factor_rows(X: np.ndarray, V: np.ndarray, names: list, m: float,
+                 better) -> tuple[list[dict], dict]:
+    """Per named column: ``SS_j = n_l sum_l (m_jl - m)^2``, its dof, the
+    best level (``_best``), and the level means ``m_jl``."""
     rows, level_means = [], {}
     for j, name in enumerate(names):
         if name is None:
@@ -201,31 +241,41 @@ def analyze(array, responses, goal="smaller", on="sn", factor_names=None, pool=T
         level_means[name] = means
         rows.append({"factor": name, "ss": ss, "dof": len(levels) - 1, "pooled": False,
                      "_best": int(levels[better(means)])})
+    return rows, level_means
 
-    def error():
-        ss_e = ss_total - sum(x["ss"] for x in rows if not x["pooled"])
-        dof_e = dof_total - sum(x["dof"] for x in rows if not x["pooled"])
-        return max(ss_e, 0.0), dof_e
 
-    if pool:
-        while error()[1] <= 0:
-            cand = [x for x in rows if not x["pooled"]]
-            if len(cand) <= 1:
-                break
-            min(cand, key=lambda x: x["ss"])["pooled"] = True
-        while True:
-            ss_e, dof_e = error()
-            if dof_e <= 0:
-                break
-            ve = ss_e / dof_e
-            cand = [x for x in rows if not x["pooled"]]
-            fs = [(x["ss"] / x["dof"]) / ve if ve > 0 else math.inf for x in cand]
-            low = [(f, x) for f, x in zip(fs, cand) if f < f_threshold]
-            if not low or len(cand) <= 1:
-                break
-            min(low, key=lambda p: p[0])[1]["pooled"] = True
-    ss_e, dof_e = error()
-    ve = ss_e / dof_e if dof_e > 0 else math.nan
+def _error(rows: list[dict], ss_total: float, dof_total: int) -> tuple[float, int]:
+    """Error SS (total minus the unpooled factors, >= 0) and its dof."""
+    ss_e = ss_total - sum(x["ss"] for x in rows if not x["pooled"])
+    dof_e = dof_total - sum(x["dof"] for x in rows if not x["pooled"])
+    return max(ss_e, 0.0), dof_e
+
+
+def _pool(rows: list[dict], ss_total: float, dof_total: int, f_threshold: float) -> None:
+    """Mark factors ``pooled`` as the module docstring describes: first
+    until the error has a degree of freedom, then while the smallest F is
+    below ``f_threshold``."""
+    while _error(rows, ss_total, dof_total)[1] <= 0:
+        cand = [x for x in rows if not x["pooled"]]
+        if len(cand) <= 1:
+            break
+        min(cand, key=lambda x: x["ss"])["pooled"] = True
+    while True:
+        ss_e, dof_e = _error(rows, ss_total, dof_total)
+        if dof_e <= 0:
+            break
+        ve = ss_e / dof_e
+        cand = [x for x in rows if not x["pooled"]]
+        fs = [(x["ss"] / x["dof"]) / ve if ve > 0 else math.inf for x in cand]
+        low = [(f, x) for f, x in zip(fs, cand) if f < f_threshold]
+        if not low or len(cand) <= 1:
+            break
+        min(low, key=lambda p: p[0])[1]["pooled"] = True
+
+
+def _anova_table(rows: list[dict], ss_total: float, dof_total: int, ss_e: float, dof_e: int,
+                 ve: float) -> list[dict]:
+    """ANOVA rows (:class:`TaguchiResult`): the factors, ``error``, ``total``."""
     out = []
     for x in rows:
         var = x["ss"] / x["dof"]
@@ -244,14 +294,4 @@ def analyze(array, responses, goal="smaller", on="sn", factor_names=None, pool=T
     out.append({"factor": "total", "ss": ss_total, "dof": dof_total,
                 "variance": ss_total / dof_total if dof_total else math.nan, "f": math.nan,
                 "contribution": 1.0, "contribution_raw": 1.0, "pooled": False})
-    optimum = {x["factor"]: x["_best"] for x in rows}
-    predicted = m + sum(level_means[x["factor"]][optimum[x["factor"]] - 1] - m for x in sig)
-    n_eff = N * r / (1 + sum(x["dof"] for x in sig))
-    if dof_e > 0 and ve >= 0:
-        ci = math.sqrt(stats.f.ppf(1 - alpha, 1, dof_e) * ve / n_eff)
-    else:
-        ci = math.nan
-    return TaguchiResult(sn=sn if on == "sn" else sn, level_means=level_means, anova=out,
-                         optimum=optimum, predicted=float(predicted),
-                         confidence_interval=ci, significant=[x["factor"] for x in sig],
-                         error_variance=ve, error_dof=dof_e, mean=m, values=V)
+    return out
