@@ -36,7 +36,10 @@ under the y -> -y mirror, as in :func:`fmus.suspension.modal.label_mode`).
 from __future__ import annotations
 
 import math
+import os
 from collections import Counter
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -85,7 +88,8 @@ class _Context:
         self.S = self.sus.mirror_operator()
 
 
-def eigen_analysis(vehicle=None, speed_kmh=120.0, case=None, _ctx=None):
+def eigen_analysis(vehicle: dict | None = None, speed_kmh: float = 120.0,
+                   case: dict | None = None, _ctx: _Context | None = None) -> dict:
     """Eigenvalues, frequencies, damping ratios and labels at one speed.
 
     Returns
@@ -214,8 +218,9 @@ def _track(prev, cur):
     return {int(i): int(j) for i, j in zip(r, c) if M[i, j] > 0.2 or dist[i, j] < 0.05}
 
 
-def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None, scheduler="serial",
-                  progress=False):
+def stability_map(vehicle: dict | None = None,
+                  speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH, case: dict | None = None,
+                  scheduler: Any = "serial", progress: bool = False) -> dict:
     """Modes of the assembled system tracked over speed.
 
     Parameters
@@ -267,8 +272,20 @@ def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None, schedu
         analyses = run_tasks(eigen_analysis, [(vehicle, float(v), c) for v, c in
                                               zip(speeds, cases)],
                              scheduler=scheduler, progress=progress, label="stability speeds")
+    out = _track_summaries(_mode_tracks(analyses), analyses)
+    unstable = _unstable_ranges(out, vehicle, case, ctx, speeds, analyses)
+    stable_above = _stable_above(out, unstable, speeds)
+    for t in out:
+        del t["_index"]
+    return {"speeds_kmh": speeds, "analyses": analyses, "tracks": out, "unstable": unstable,
+            "stable_above_kmh": stable_above}
 
-    nv = len(speeds)
+
+def _mode_tracks(analyses: list) -> list[list]:
+    """Modes followed from speed to speed (:func:`_track`): per track, the
+    mode index at each speed (None where absent); an unmatched mode starts
+    a new track."""
+    nv = len(analyses)
     tracks = []  # each: list of mode index per speed (None = absent)
     active = {}  # mode index at the previous speed -> track number
     for j, an in enumerate(analyses):
@@ -288,7 +305,15 @@ def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None, schedu
                 tracks[-1][j] = i
                 new_active[i] = len(tracks) - 1
         active = new_active
+    return tracks
 
+
+def _track_summaries(tracks: list[list], analyses: list) -> list[dict]:
+    """One dict per track: frequencies [Hz], damping ratio [-] and real part
+    [1/s] over speed (NaN where absent), the most common label and phase,
+    ``unstable``, ``_index`` (the track's mode indices); ordered by
+    frequency at the first speed where each exists and numbered ``id``."""
+    nv = len(analyses)
     out = []
     for idx in tracks:
         arr = {k: np.full(nv, np.nan) for k in ("frequency_hz", "damped_frequency_hz",
@@ -312,7 +337,15 @@ def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None, schedu
         np.isfinite(t["frequency_hz"]))[0]]), t["label"]))
     for k, t in enumerate(out, start=1):
         t["id"] = f"mode_{k:02d}"
+    return out
 
+
+def _unstable_ranges(out: list[dict], vehicle, case, ctx, speeds: np.ndarray,
+                     analyses: list) -> list[dict]:
+    """Each contiguous run of grid speeds [km/h] where a track is unstable,
+    with its onset refined by :func:`_refine_onset` (None if the run reaches
+    the last speed)."""
+    nv = len(speeds)
     unstable = []
     for t in out:
         z = t["damping_ratio"]
@@ -332,22 +365,23 @@ def stability_map(vehicle=None, speeds_kmh=DEFAULT_SPEEDS_KMH, case=None, schedu
                              "onset_kmh": onset,
                              "min_damping_ratio": float(np.nanmin(z[lo:hi + 1])),
                              "frequency_hz": [float(np.nanmin(f)), float(np.nanmax(f))]})
+    return unstable
+
+
+def _stable_above(out: list[dict], unstable: list[dict], speeds: np.ndarray) -> float | None:
+    """Speed [km/h] above which every mode is stable: None if none is ever
+    unstable, NaN if one is at the highest speed."""
     if not unstable:
-        stable_above = None
-    else:
-        any_bad = np.array([any(t["damping_ratio"][j] < ZETA_TOL for t in out)
-                            for j in range(nv)])
-        last = int(np.flatnonzero(any_bad)[-1])
-        if last == nv - 1:
-            stable_above = float("nan")
-        else:
-            cands = [u["onset_kmh"] for u in unstable
-                     if u["speed_range_kmh"][1] == float(speeds[last]) and u["onset_kmh"]]
-            stable_above = max(cands) if cands else float(speeds[last + 1])
-    for t in out:
-        del t["_index"]
-    return {"speeds_kmh": speeds, "analyses": analyses, "tracks": out, "unstable": unstable,
-            "stable_above_kmh": stable_above}
+        return None
+    nv = len(speeds)
+    any_bad = np.array([any(t["damping_ratio"][j] < ZETA_TOL for t in out)
+                        for j in range(nv)])
+    last = int(np.flatnonzero(any_bad)[-1])
+    if last == nv - 1:
+        return float("nan")
+    cands = [u["onset_kmh"] for u in unstable
+             if u["speed_range_kmh"][1] == float(speeds[last]) and u["onset_kmh"]]
+    return max(cands) if cands else float(speeds[last + 1])
 
 
 def _refine_onset(vehicle, case, ctx, v0, v1, vec0, xtol_kmh=0.01):
@@ -377,7 +411,7 @@ def _refine_onset(vehicle, case, ctx, v0, v1, vec0, xtol_kmh=0.01):
     return float(brentq(zeta, v0, v1, xtol=xtol_kmh))
 
 
-def mode_table(result):
+def mode_table(result: dict) -> list[dict]:
     """JSON-ready table: per track its label, phase and per-speed
     frequency [Hz] and damping ratio (None where absent)."""
     def clean(a):
@@ -389,7 +423,8 @@ def mode_table(result):
              "damping_ratio": clean(t["damping_ratio"])} for t in result["tracks"]]
 
 
-def stability_png(result, path, fmax_hz=60.0, vehicle_name=None):
+def stability_png(result: dict, path: str | os.PathLike, fmax_hz: float = 60.0,
+                  vehicle_name: str | None = None) -> str:
     """Frequency and damping ratio against speed (oscillating modes below
     ``fmax_hz``; unstable ones highlighted); returns the path."""
     from matplotlib.figure import Figure
