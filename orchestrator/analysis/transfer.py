@@ -59,8 +59,14 @@ round-off is about ``cond(V) eps`` (1e-11 here); when ``cond(V)`` exceeds
 from __future__ import annotations
 
 import math
+import os
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:  # at run time python-control is imported where it is used
+    import control
 
 __all__ = ["INPUTS", "PATH_OUTPUTS", "TransferError", "frequency_response", "transfer_paths",
            "estimate_frf",
@@ -107,7 +113,8 @@ class TransferError(ValueError):
     """Bad transfer-path request (speed, frequencies)."""
 
 
-def frequency_response(sys, f_hz, method="auto"):
+def frequency_response(sys: control.StateSpace, f_hz: ArrayLike,
+                       method: str = "auto") -> np.ndarray:
     """``H(j 2 pi f)`` of a python-control ``StateSpace``.
 
     Parameters
@@ -223,7 +230,9 @@ def _check_request(speed_kmh, f_hz):
     return v, f
 
 
-def transfer_paths(vehicle=None, speed_kmh=120.0, f_hz=None, case=None, method="auto"):
+def transfer_paths(vehicle: dict | None = None, speed_kmh: float = 120.0,
+                   f_hz: ArrayLike | None = None, case: dict | None = None,
+                   method: str = "auto") -> dict:
     """Frequency responses from wheel longitudinal force to the steering
     torque and along the transmission path.
 
@@ -253,16 +262,35 @@ def transfer_paths(vehicle=None, speed_kmh=120.0, f_hz=None, case=None, method="
         :func:`peak_table`, ``system``: the python-control StateSpace
         (inputs ``tire_left:Fx_ext``, ``tire_right:Fx_ext``).
     """
-    from fmus.steering.steering import frequency_response as steering_fr
-    from fmus.suspension.mcpherson import build_suspension
-    from fmus.suspension.statespace import output_names
-    from orchestrator.analysis.monolithic import label, linear_system
     from orchestrator.shimmy.system import case_parameters
 
     if f_hz is None:
         f_hz = np.linspace(*DEFAULT_FREQUENCIES)
     v_kmh, f = _check_request(speed_kmh, f_hz)
     case = case_parameters(speed_kmh=v_kmh) if case is None else case
+    sys, m_rack = _path_system(vehicle, case, v_kmh)
+    Hm = frequency_response(sys, f, method=method)  # (o, 2, f)
+    h_rec = _receiver(vehicle, case, f, m_rack)
+    H, residual = _input_paths(Hm, h_rec)
+    result = {"speed_kmh": v_kmh, "f_hz": f, "inputs": list(INPUTS),
+              "outputs": list(PATH_OUTPUTS),
+              "units": {n: u for n, (u, _) in PATH_OUTPUTS.items()},
+              "H": H, "receiver": h_rec, "split_residual": residual,
+              "rack_mass_kg": m_rack, "system": sys}
+    result["peaks"] = peak_table(result)
+    return result
+
+
+def _path_system(vehicle: dict | None, case: dict, v_kmh: float) -> tuple:
+    """The closed loop at ``v_kmh`` [km/h] from the two tires' ``Fx_ext``
+    to :data:`_MODEL_OUTPUTS` and the rack-side tie-rod forces [N], with
+    the rack mass [kg]."""
+    import control
+
+    from fmus.suspension.mcpherson import build_suspension
+    from fmus.suspension.statespace import output_names
+    from orchestrator.analysis.monolithic import label, linear_system
+
     requested = list(dict.fromkeys(_MODEL_OUTPUTS + _SUS_INPUT_SOURCES))
     full = linear_system(vehicle, case, speed=v_kmh / 3.6, outputs=requested)
     iu = [full.input_labels.index(label(f"tire_{s}.Fx_ext")) for s in ("left", "right")]
@@ -278,24 +306,33 @@ def transfer_paths(vehicle=None, speed_kmh=120.0, f_hz=None, case=None, method="
     Cu, Dd = C[src], D[src]
     Cr = np.hstack([Cx, np.zeros((2, A.shape[0] - ns))]) + Du @ Cu
     Dr = Du @ Dd
-    import control
-
     sys = control.ss(A, B, np.vstack([C[:n_model], Cr]), np.vstack([D[:n_model], Dr]),
                      inputs=[label("tire_left.Fx_ext"), label("tire_right.Fx_ext")],
                      outputs=[label(n) for n in _MODEL_OUTPUTS]
                      + [label("rack.tie_rod_force_left"), label("rack.tie_rod_force_right")],
                      name="transfer_paths")
-    Hm = frequency_response(sys, f, method=method)  # (o, 2, f)
-    names = _MODEL_OUTPUTS + ["rack.tie_rod_force_left", "rack.tie_rod_force_right"]
-    col = {n: i for i, n in enumerate(names)}
+    return sys, m_rack
 
-    # Receiver FRF.  Hands-off, both G_T and m_r s^2 - G_F vanish at 0 Hz:
+
+def _receiver(vehicle: dict | None, case: dict, f: np.ndarray, m_rack: float) -> np.ndarray:
+    """Receiver FRF ``H_rec = G_T / (m_r s^2 - G_F)`` [N m/N] at ``f`` [Hz]:
+    steering torque per net tie-rod force on the rack of mass ``m_rack`` [kg]."""
+    from fmus.steering.steering import frequency_response as steering_fr
+
+    # Hands-off, both G_T and m_r s^2 - G_F vanish at 0 Hz:
     # there it takes its (finite) limit, evaluated at 1 uHz.
     f_rec = np.where(f > 0, f, 1e-6)
     g = steering_fr(_steering_params(vehicle, case), f_rec)
     s = 2j * math.pi * f_rec
-    h_rec = g["steering_torque"] / (m_rack * s * s - g["F_rack"])
+    return g["steering_torque"] / (m_rack * s * s - g["F_rack"])
 
+
+def _input_paths(Hm: np.ndarray, h_rec: np.ndarray) -> tuple[dict, float]:
+    """Per input of :data:`INPUTS`, the :data:`PATH_OUTPUTS` FRFs (with the
+    steering torque split over the two tie rods through ``h_rec``) and the
+    largest relative split residual ``|T_L + T_R - T|``."""
+    names = _MODEL_OUTPUTS + ["rack.tie_rod_force_left", "rack.tie_rod_force_right"]
+    col = {n: i for i, n in enumerate(names)}
     H, residual = {}, 0.0
     for name, (wl, wr) in INPUTS.items():
         h = {n: wl * Hm[i, 0] + wr * Hm[i, 1] for n, i in col.items()}
@@ -310,13 +347,7 @@ def transfer_paths(vehicle=None, speed_kmh=120.0, f_hz=None, case=None, method="
         if scale > 0:
             residual = max(residual, float(np.nanmax(np.abs(TL + TR - T))) / scale)
         H[name] = {n: h[n] for n in PATH_OUTPUTS}
-    result = {"speed_kmh": v_kmh, "f_hz": f, "inputs": list(INPUTS),
-              "outputs": list(PATH_OUTPUTS),
-              "units": {n: u for n, (u, _) in PATH_OUTPUTS.items()},
-              "H": H, "receiver": h_rec, "split_residual": residual,
-              "rack_mass_kg": m_rack, "system": sys}
-    result["peaks"] = peak_table(result)
-    return result
+    return H, residual
 
 
 def _check_state_order(C_model, sus_ss, sus_outputs):
@@ -336,7 +367,7 @@ def _check_state_order(C_model, sus_ss, sus_outputs):
                                "orchestrator.analysis.transfer needs updating")
 
 
-def peak_table(result):
+def peak_table(result: dict) -> list[dict]:
     """One row per (input, output): the grid point of largest magnitude.
 
     Returns a list of dicts ``input, output, unit, peak_frequency_hz,
@@ -359,7 +390,7 @@ def peak_table(result):
     return rows
 
 
-def bode_png(result, path, vehicle_name=None):
+def bode_png(result: dict, path: str | os.PathLike, vehicle_name: str | None = None) -> str:
     """Bode plot of the steering torque per input (solid) with its left and
     right tie-rod contributions (dashed, dotted); returns the path."""
     from matplotlib.figure import Figure
@@ -406,7 +437,7 @@ def bode_png(result, path, vehicle_name=None):
     return save_figure(fig, path)
 
 
-def paths_png(result, path, vehicle_name=None):
+def paths_png(result: dict, path: str | os.PathLike, vehicle_name: str | None = None) -> str:
     """Magnitudes of the intermediate path variables, one panel per input,
     each normalised to its own maximum (units differ); returns the path."""
     from matplotlib.figure import Figure
@@ -440,7 +471,9 @@ def paths_png(result, path, vehicle_name=None):
     return save_figure(fig, path)
 
 
-def estimate_frf(t, u, y, nperseg=None, window="hann", overlap=0.5, detrend="constant"):
+def estimate_frf(t: ArrayLike, u: ArrayLike, y: ArrayLike, nperseg: int | None = None,
+                 window: str = "hann", overlap: float = 0.5,
+                 detrend: str = "constant") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """H1 estimate of the frequency response from input ``u`` to output(s)
     ``y`` sampled at times ``t`` (uniform): ``H1 = S_uy / S_uu`` and the
     ordinary coherence ``|S_uy|^2 / (S_uu S_yy)``, by Welch averaging
