@@ -1221,11 +1221,19 @@ __attribute__((visibility("default"))) int shimmy_fmu_lti_set(
 /* sum_j a[j] b[j] in long double (x86-64: a 64-bit mantissa), rounded
  * once: outputs such as a tie-rod force are small differences of large
  * terms, and a plain double sum would add more round-off than numpy's
- * blocked sums (both cost about the same: one accumulator's latency). */
+ * blocked sums.  Four partial sums: the loop is bound by the latency of an
+ * x87 addition, not by its throughput. */
 static double dotl(const double *a, const double *b, size_t n) {
-    long double s = 0.0L;
-    for (size_t j = 0; j < n; j++) s += (long double)a[j] * b[j];
-    return (double)s;
+    long double s0 = 0.0L, s1 = 0.0L, s2 = 0.0L, s3 = 0.0L;
+    size_t j = 0;
+    for (; j + 4 <= n; j += 4) {
+        s0 += (long double)a[j] * b[j];
+        s1 += (long double)a[j + 1] * b[j + 1];
+        s2 += (long double)a[j + 2] * b[j + 2];
+        s3 += (long double)a[j + 3] * b[j + 3];
+    }
+    for (; j < n; j++) s0 += (long double)a[j] * b[j];
+    return (double)((s0 + s1) + (s2 + s3));
 }
 
 /* One row r = [a | b | c] times [x | u | d], in the order of the slave's
