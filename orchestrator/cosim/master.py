@@ -97,16 +97,19 @@ is full and when the run ends, however it ends; in memory stay only the
 times and the ``keep`` columns (full rate, float64: 8 bytes per column and
 row, so a summary or a spectrum computed from them is the one of the full
 table).  The memory of a run then no longer grows with its length but for
-those columns; the result's ``csv_file`` is the whole table.  A recorded output with direct
-feedthrough is consistent with the inputs at the recording time
-(``consistent_outputs``, default): an FMU that was read before all its
-sources had stepped (Jacobi; in Gauss-Seidel the Suspension, whose tie-rod
-forces depend on the tire forces and the column torque that come later
-in the order)
-gets the newest samples as inputs at the recording point and is read again,
-in the order of the direct outputs' graph (within an algebraic loop only
-approximately: its members are read against each other's values as read),
-and only where a recorded output needs it.  Record only: the dynamics are
+those columns; the result's ``csv_file`` is the whole table.  The kept
+columns are the recorded rows: with an ``output_interval`` above the step
+they are sampled at that interval, without an anti-aliasing filter.
+
+A recorded output with direct feedthrough is consistent with the inputs
+at the recording time (``consistent_outputs``, default): an FMU that was
+read before all its sources had stepped (Jacobi; in Gauss-Seidel the
+Suspension, whose tie-rod forces depend on the tire forces and the column
+torque that come later in the order) gets the newest samples as inputs at
+the recording point and is read again, in the order of the direct outputs'
+graph (within an algebraic loop only approximately: its members are read
+against each other's values as read), and only where a recorded output
+needs it.  Record only: the dynamics are
 untouched for FMUs whose fmi2SetReal and fmi2GetReal have no side effects
 (ours; an FMU that iterates events or warm-starts a solver on a get may
 differ).  ``consistent_outputs=False`` records the values as read after
@@ -116,7 +119,8 @@ FMI cross-check form (first column ``"time"``, then ``"instance.variable"``)
 and ``summary.json``, both atomically (temporary file + ``os.replace``).
 When an FMU call fails (status discard, error or fatal; or an instance that
 cannot be created) or a recorded output becomes non-finite, the run stops:
-the result keeps the rows recorded so far, ``complete`` is False and
+the result keeps the rows recorded so far (streamed ones included: the
+last block is flushed whatever ended the run), ``complete`` is False and
 ``failure`` names the component, the time, the FMI function, the status and
 the FMU's last log messages (captured through fmpy's logger callbacks).
 
