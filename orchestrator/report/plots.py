@@ -11,11 +11,16 @@ from __future__ import annotations
 
 import math
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
+
+if TYPE_CHECKING:
+    from fmus.suspension.mcpherson import Suspension
+    from fmus.suspension.modal import Mode
 
 __all__ = ["skeleton", "mode_displacements", "mode_shape_png", "save_figure"]
 
@@ -34,7 +39,7 @@ _GROUP_LABEL = {
 }
 
 
-def skeleton(sus, wheel_points=36):
+def skeleton(sus: Suspension, wheel_points: int = 36) -> list:
     """Polylines of the stick figure.
 
     Returns a list of ``(group, [Marker, ...])``: each polyline's points are
@@ -89,7 +94,7 @@ def _ground_points(sus):
                                "subframe_mount_rear_m")])
 
 
-def mode_displacements(sus, shape, lines=None):
+def mode_displacements(sus: Suspension, shape: np.ndarray, lines: list | None = None) -> list:
     """Reference points and displacements ``B_P q`` of every polyline."""
     mdl = sus.model
     q = np.real(np.asarray(shape))
@@ -102,7 +107,7 @@ def mode_displacements(sus, shape, lines=None):
     return out
 
 
-def save_figure(fig, path, dpi=110):
+def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 110) -> str:
     """Write ``fig`` as PNG atomically; create the folder if needed."""
     from orchestrator.cosim.files import atomic_write
 
@@ -117,8 +122,9 @@ def _fmt_label(label, phase):
     return text
 
 
-def mode_shape_png(sus, mode, path, number=None, max_displacement_m=0.08,
-                   condition=None, vehicle_name=None):
+def mode_shape_png(sus: Suspension, mode: Mode, path: str | os.PathLike, number: int | None = None,
+                   max_displacement_m: float = 0.08, condition: str | None = None,
+                   vehicle_name: str | None = None) -> str:
     """PNG of one mode shape: a 3D view, a view from behind and a top view.
 
     Parameters
@@ -150,6 +156,15 @@ def mode_shape_png(sus, mode, path, number=None, max_displacement_m=0.08,
     views = ((ax_back, 1, 2, "view from behind: y [m] (left side on the left)", "z [m]"),
              (ax_top, 1, 0, "top view: y [m]", "x [m] (forward up)"))
 
+    _draw_shapes(ax3, views, data, scale, ground)
+    _set_limits(ax3, views, data, ground)
+    _annotate(fig, mode, number, scale, max_displacement_m, condition, vehicle_name)
+    return save_figure(fig, path)
+
+
+def _draw_shapes(ax3, views: tuple, data: list, scale: float, ground: np.ndarray) -> None:
+    """Undeformed (grey) and scaled deformed lines of every part group in
+    the 3D view and the 2D ``views``, and the fixed body mounts."""
     seen = set()
     for group, ref, disp in data:
         col = COLOURS[group]
@@ -170,6 +185,10 @@ def mode_shape_png(sus, mode, path, number=None, max_displacement_m=0.08,
     for ax, i, j, _, _ in views:
         ax.scatter(ground[:, i], ground[:, j], marker="^", color="k", s=14, zorder=3)
 
+
+def _set_limits(ax3, views: tuple, data: list, ground: np.ndarray) -> None:
+    """Common limits (the undeformed points plus 0.1 m), labels and the
+    viewing angle of the 3D view and the 2D views."""
     allpts = np.vstack([r for _, r, _ in data] + [ground])
     lo, hi = allpts.min(0) - 0.1, allpts.max(0) + 0.1
     ax3.set_xlim(lo[0], hi[0])
@@ -191,6 +210,11 @@ def mode_shape_png(sus, mode, path, number=None, max_displacement_m=0.08,
         ax.tick_params(labelsize=7)
         ax.grid(True, lw=0.3)
 
+
+def _annotate(fig: Figure, mode: Mode, number: int | None, scale: float, max_displacement_m: float,
+              condition: str | None, vehicle_name: str | None) -> None:
+    """Title (frequency [Hz], damping ratio, label), the line on vehicle,
+    condition and drawing scale, and the largest kinetic-energy shares."""
     num = f"Mode {number}: " if number is not None else ""
     title = (f"{num}{mode.frequency_hz:.2f} Hz, damping ratio {mode.damping_ratio:.3f} - "
              f"{_fmt_label(mode.label, mode.phase)}")
@@ -208,4 +232,3 @@ def mode_shape_png(sus, mode, path, number=None, max_displacement_m=0.08,
         top = sorted(energy.items(), key=lambda kv: -kv[1])[:4]
         txt = "kinetic energy: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in top if v >= 0.01)
         fig.text(0.02, 0.02, txt, fontsize=8.5, ha="left", color="0.25")
-    return save_figure(fig, path)
