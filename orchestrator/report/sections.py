@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -73,7 +75,7 @@ def _png(png_dir, name):
 
 
 # ----------------------------------------------------------------- vehicle
-def vehicle_section(vehicle, source="shipped default"):
+def vehicle_section(vehicle: dict, source: str = "shipped default") -> Section:
     v = vehicle
     blocks = [Table(["item", "value"], [["name", v["vehicle"]["name"]],
                                         ["data set", source]], caption="Vehicle")]
@@ -122,7 +124,7 @@ def _vec(x):
 
 
 # --------------------------------------------------------------------- K&C
-def kc_section(vehicle, png_dir, quick=False):
+def kc_section(vehicle: dict, png_dir: str | os.PathLike, quick: bool = False) -> Section:
     from fmus.suspension import spmd
     from orchestrator.report.spmd import write_plots
 
@@ -132,7 +134,8 @@ def kc_section(vehicle, png_dir, quick=False):
     return Section("K&C (SPMD rig)", kc_blocks(res, pngs))
 
 
-def kc_blocks(result, pngs=(), fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
+def kc_blocks(result: dict, pngs: Sequence[str] = (),
+              fractions: Sequence[float] = (-1.0, -0.5, 0.0, 0.5, 1.0)) -> list:
     """Tables (rows at fractions of each case's amplitude, both sides;
     as ``shimmy spmd``) and the per-case PNGs."""
     from fmus.suspension.spmd import side_load
@@ -176,7 +179,8 @@ def kc_blocks(result, pngs=(), fractions=(-1.0, -0.5, 0.0, 0.5, 1.0)):
 
 
 # ------------------------------------------------------------------- modes
-def modes_section(vehicle, png_dir, quick=False, condition="standing"):
+def modes_section(vehicle: dict, png_dir: str | os.PathLike, quick: bool = False,
+                  condition: str = "standing") -> Section:
     from orchestrator.analysis.modes import compute
     from orchestrator.report.plots import mode_shape_png
 
@@ -208,7 +212,7 @@ def modes_section(vehicle, png_dir, quick=False, condition="standing"):
 
 
 # --------------------------------------------------------- transfer paths
-def transfer_section(vehicle, png_dir, quick=False):
+def transfer_section(vehicle: dict, png_dir: str | os.PathLike, quick: bool = False) -> Section:
     from orchestrator.analysis import transfer
 
     s = QUICK if quick else FULL
@@ -220,7 +224,7 @@ def transfer_section(vehicle, png_dir, quick=False):
     return Section("Transfer paths", transfer_blocks(res, pngs))
 
 
-def transfer_blocks(res, pngs=()):
+def transfer_blocks(res: dict, pngs: Sequence[str] = ()) -> list:
     f = res["f_hz"]
     rows = [[r["input"].replace("_", "-"), r["output"], r["peak_frequency_hz"],
              r["peak_magnitude"], r["peak_phase_deg"], r["unit"],
@@ -246,7 +250,8 @@ def transfer_blocks(res, pngs=()):
 
 
 # --------------------------------------------------------------- stability
-def stability_section(vehicle, png_dir, quick=False, scheduler="serial", progress=False):
+def stability_section(vehicle: dict, png_dir: str | os.PathLike, quick: bool = False, scheduler: Any = "serial",
+                      progress: bool = False) -> Section:
     from orchestrator.analysis import stability
 
     s = QUICK if quick else FULL
@@ -257,7 +262,7 @@ def stability_section(vehicle, png_dir, quick=False, scheduler="serial", progres
     return Section("Stability map", stability_blocks(res, png))
 
 
-def stability_blocks(res, png=None, fmax_hz=60.0):
+def stability_blocks(res: dict, png: str | None = None, fmax_hz: float = 60.0) -> list:
     v = res["speeds_kmh"]
     blocks = [Paragraph(
         f"Eigenvalues of the assembled linear system at {len(v)} speeds, {v[0]:g}-{v[-1]:g} "
@@ -302,8 +307,9 @@ def stability_blocks(res, png=None, fmax_hz=60.0):
 
 
 # ------------------------------------------------------------------ run-up
-def runup_section(vehicle, png_dir, quick=False, scheduler="serial", progress=False,
-                  fmu_paths=None, log=None):
+def runup_section(vehicle: dict, png_dir: str | os.PathLike, quick: bool = False, scheduler: Any = "serial",
+                  progress: bool = False, fmu_paths: dict | None = None,
+                  log: Any = None) -> Section:
     from orchestrator.report.runup_plots import runup_pngs
     from orchestrator.studies.runup import runup_study
 
@@ -318,44 +324,14 @@ def runup_section(vehicle, png_dir, quick=False, scheduler="serial", progress=Fa
     return Section("Run-up", runup_blocks(res, pngs))
 
 
-def runup_blocks(res, pngs=None):
+def runup_blocks(res: dict, pngs: dict | None = None) -> list:
     """Table (per mass: peak speed, frequency, amplitude), the paper's
     window check and the contour, tracking, spectrum and time plots
     ``pngs`` (:func:`orchestrator.report.runup_plots.runup_pngs`) of a
     :func:`orchestrator.studies.runup.runup_study` result."""
-    st = dict(res.get("settings", {}))
-    m = re.match(r"<Client: '([^']+)'", str(st.get("engine", "")))
-    if m:  # a distributed.Client passed as the scheduler
-        st["engine"] = f"dask cluster at {m.group(1)}"
-    cases = res["cases"]
-    v0, v1 = (st.get("speeds_kmh") or [None, None])[:2]
-    blocks = [Paragraph(
-        f"Chassis-dynamometer run-up co-simulated through the FMUs: {v0:g} -> {v1:g} km/h at "
-        f"{st.get('acceleration_mps2', float('nan')):g} m/s2, flat road, hands off, "
-        f"unbalance on the {st.get('unbalance_side', 'left')} wheel (residual "
-        f"{st.get('residual_g', float('nan')):g} g). Steering-wheel rotational acceleration "
-        f"resampled to {st.get('sampling_hz', 160):g} Hz, spectrum resolution "
-        f"{st.get('resolution_hz', float('nan')):.4f} Hz, first-order tracking over "
-        f"{st.get('tracking_window_s', float('nan')):g} s windows. Engine: "
-        f"{st.get('engine', '?')}, {st.get('wall_s', float('nan')):.1f} s.")
-        if v0 is not None else Paragraph("Run-up with unbalance masses.")]
-    rows, flags = [], []
-    for c in cases:
-        ps, pf = c.get("peak_speed_kmh"), c.get("peak_frequency_hz")
-        inside = (ps is not None and pf is not None and 100.0 <= ps <= 120.0
-                  and 13.0 <= pf <= 18.0)
-        rows.append([c.get("unbalance_g"), c.get("effective_unbalance_g"), ps, pf,
-                     c.get("peak_amplitude"), c.get("band_rms_rad_s2"),
-                     "yes" if inside else "no",
-                     "yes" if c.get("complete", True) else f"no: {c.get('failure')}"])
-        flags.append(not c.get("complete", True))
-    blocks.append(Table(["unbalance [g]", "effective [g]", "peak speed [km/h]",
-                         "peak frequency [Hz]", "peak amplitude [rad/s2]",
-                         "13-18 Hz RMS [rad/s2]", "in 13-18 Hz and 100-120 km/h",
-                         "complete"], rows,
-                        caption="First-order (wheel-order) peak per unbalance mass",
-                        formats=[".0f", ".1f", ".1f", ".2f", ".4g", ".4g", None, None],
-                        flags=flags))
+    blocks = [_runup_intro(res.get("settings", {}))]
+    table, rows = _runup_peaks(res["cases"])
+    blocks.append(table)
     ok = [r[6] == "yes" for r in rows if r[0]]
     if ok and all(ok):
         blocks.append(Note("As in the paper, the steering-wheel vibration peaks in 13-18 Hz "
@@ -383,9 +359,53 @@ def runup_blocks(res, pngs=None):
     return blocks
 
 
+def _runup_intro(settings: dict) -> Paragraph:
+    """The run-up's settings as a sentence (speeds [km/h], acceleration
+    [m/s2], unbalance [g], sampling [Hz], engine and wall time [s])."""
+    st = dict(settings)
+    m = re.match(r"<Client: '([^']+)'", str(st.get("engine", "")))
+    if m:  # a distributed.Client passed as the scheduler
+        st["engine"] = f"dask cluster at {m.group(1)}"
+    v0, v1 = (st.get("speeds_kmh") or [None, None])[:2]
+    if v0 is None:
+        return Paragraph("Run-up with unbalance masses.")
+    return Paragraph(
+        f"Chassis-dynamometer run-up co-simulated through the FMUs: {v0:g} -> {v1:g} km/h at "
+        f"{st.get('acceleration_mps2', float('nan')):g} m/s2, flat road, hands off, "
+        f"unbalance on the {st.get('unbalance_side', 'left')} wheel (residual "
+        f"{st.get('residual_g', float('nan')):g} g). Steering-wheel rotational acceleration "
+        f"resampled to {st.get('sampling_hz', 160):g} Hz, spectrum resolution "
+        f"{st.get('resolution_hz', float('nan')):.4f} Hz, first-order tracking over "
+        f"{st.get('tracking_window_s', float('nan')):g} s windows. Engine: "
+        f"{st.get('engine', '?')}, {st.get('wall_s', float('nan')):.1f} s.")
+
+
+def _runup_peaks(cases: list[dict]) -> tuple[Table, list[list]]:
+    """Table of the first-order peak per unbalance mass, and its rows
+    (column 6: "yes" if the peak lies in 13-18 Hz and 100-120 km/h)."""
+    rows, flags = [], []
+    for c in cases:
+        ps, pf = c.get("peak_speed_kmh"), c.get("peak_frequency_hz")
+        inside = (ps is not None and pf is not None and 100.0 <= ps <= 120.0
+                  and 13.0 <= pf <= 18.0)
+        rows.append([c.get("unbalance_g"), c.get("effective_unbalance_g"), ps, pf,
+                     c.get("peak_amplitude"), c.get("band_rms_rad_s2"),
+                     "yes" if inside else "no",
+                     "yes" if c.get("complete", True) else f"no: {c.get('failure')}"])
+        flags.append(not c.get("complete", True))
+    table = Table(["unbalance [g]", "effective [g]", "peak speed [km/h]",
+                   "peak frequency [Hz]", "peak amplitude [rad/s2]",
+                   "13-18 Hz RMS [rad/s2]", "in 13-18 Hz and 100-120 km/h",
+                   "complete"], rows,
+                  caption="First-order (wheel-order) peak per unbalance mass",
+                  formats=[".0f", ".1f", ".1f", ".2f", ".4g", ".4g", None, None],
+                  flags=flags)
+    return table, rows
+
+
 # ----------------------------------------------------------------- Taguchi
-def taguchi_section(vehicle, png_dir, quick=False, scheduler="serial", progress=False,
-                    log=None):
+def taguchi_section(vehicle: dict, png_dir: str | os.PathLike, quick: bool = False, scheduler: Any = "serial",
+                    progress: bool = False, log: Any = None) -> Section:
     from orchestrator.report.taguchi_plots import effects_png
     from orchestrator.studies.taguchi_study import run_study
 
@@ -398,11 +418,28 @@ def taguchi_section(vehicle, png_dir, quick=False, scheduler="serial", progress=
     return Section("Taguchi L27", blocks)
 
 
-def taguchi_blocks(rep, png=None):
+def taguchi_blocks(rep: dict, png: str | None = None) -> list:
     """Factors, runs, ANOVA, optimum, confirmation and modes of a
     :func:`orchestrator.studies.taguchi_study.run_study` report."""
     blocks = [Paragraph(f"{rep.get('study', 'Taguchi L27')}. Response: "
                         f"{rep.get('response_doc', rep.get('response_kind', ''))}.")]
+    blocks += _taguchi_design_tables(rep)
+    blocks += _taguchi_results(rep)
+    blocks += _taguchi_modes(rep)
+    if png:
+        blocks.append(Image(png, "Main effects (mean S/N per level) and, if run, the "
+                                 "confirmation spectra"))
+    timings = rep.get("timings_s")
+    if timings:
+        blocks.append(Preformatted("timings [s]: " + ", ".join(
+            f"{k} {v:.1f}" for k, v in timings.items())))
+    return blocks
+
+
+def _taguchi_design_tables(rep: dict) -> list:
+    """Tables of the factors, the runs (response, S/N [dB]), the ANOVA and
+    the optimum, each where the report has it."""
+    blocks = []
     factors = rep.get("factors") or []
     if factors:
         blocks.append(Table(["factor", "name", "level 1", "level 2", "level 3", "acts on"],
@@ -432,7 +469,13 @@ def taguchi_blocks(rep, png=None):
                             [[k, o["name"].replace("_", " "), o["level"], o["value"],
                               "yes" if k in sig else ""] for k, o in opt.items()],
                             caption=f"Optimum {rep.get('optimum_code', '')}"))
-    rows = []
+    return blocks
+
+
+def _taguchi_results(rep: dict) -> list:
+    """Prediction [dB], verification and confirmation table, and the note
+    on the paper's 10 % target at 15 Hz."""
+    blocks, rows = [], []
     for key, label, fmt in (("predicted_sn_db", "predicted S/N at the optimum [dB]", ".2f"),
                             ("confidence_interval_db", "95 % confidence interval [+- dB]",
                              ".2f"),
@@ -462,6 +505,13 @@ def taguchi_blocks(rep, png=None):
         blocks.append(Note(f"Measured reduction at 15 Hz {100 * conf['reduction_15hz']:.1f} %: "
                            f"{'meets' if target else 'misses'} the paper's 10 % target.",
                            "info" if target else "warning"))
+    return blocks
+
+
+def _taguchi_modes(rep: dict) -> list:
+    """Modes before and after [Hz] paired by MAC, and the mode-split
+    paragraphs of the initial design and the optimum."""
+    blocks = []
     modes = rep.get("modes")
     if isinstance(modes, list) and modes:
         blocks.append(Table(["label", "phase", "before [Hz]", "after [Hz]", "label after",
@@ -483,11 +533,4 @@ def taguchi_blocks(rep, png=None):
                 f"{', '.join(f'{x:.2f}' for x in p['localization'])} under "
                 f"{100 * ms['asymmetry']:g} % left-corner asymmetry (split above "
                 f"{ms['threshold']:g}): {'split' if ms['split'] else 'not split'}."))
-    if png:
-        blocks.append(Image(png, "Main effects (mean S/N per level) and, if run, the "
-                                 "confirmation spectra"))
-    timings = rep.get("timings_s")
-    if timings:
-        blocks.append(Preformatted("timings [s]: " + ", ".join(
-            f"{k} {v:.1f}" for k, v in timings.items())))
     return blocks
