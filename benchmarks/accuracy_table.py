@@ -41,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 
 from orchestrator.analysis import monolithic  # noqa: E402
 from orchestrator.cosim.files import atomic_write_text  # noqa: E402
-from orchestrator.cosim.master import ALGORITHMS, EXTRAPOLATIONS, Master  # noqa: E402
+from orchestrator.cosim.master import ALGORITHMS, EXTRAPOLATIONS, Master, Result  # noqa: E402
 from orchestrator.cosim.system import Experiment  # noqa: E402
 from orchestrator.shimmy.system import case_parameters, shimmy_system  # noqa: E402
 
@@ -49,17 +49,19 @@ OUTPUTS = ["steering.steering_torque", "suspension.x_left"]
 STEPS = [2e-3, 1e-3, 5e-4, 2.5e-4]
 
 
-def rel_rms(a, b):
+def rel_rms(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b ** 2)))
 
 
-def fmu_paths(fmu_dir):
+def fmu_paths(fmu_dir: str | None) -> dict:
     from orchestrator.cosim.fmu_cache import fmu_paths as paths
 
     return paths(fmu_dir)
 
 
-def cosim(paths, case, T, h, alg, ext, evaluation_point=None, input_derivatives=True):
+def cosim(paths: dict, case: dict, T: float, h: float, alg: str, ext: str,
+          evaluation_point: dict | None = None,
+          input_derivatives: bool = True) -> tuple[Result, float]:
     sysm = shimmy_system(paths, None, case, Experiment(0.0, T, h))
     t0 = time.perf_counter()
     res = Master(sysm, algorithm=alg, extrapolation=ext, outputs=OUTPUTS,
@@ -67,14 +69,14 @@ def cosim(paths, case, T, h, alg, ext, evaluation_point=None, input_derivatives=
     return res, time.perf_counter() - t0
 
 
-def bounded(res, ref):
+def bounded(res: Result, ref: dict) -> bool:
     if not res.complete:
         return False
     y, r = res[OUTPUTS[0]], ref[OUTPUTS[0]]
     return bool(np.all(np.isfinite(y)) and np.max(np.abs(y)) < 10 * np.max(np.abs(r)))
 
 
-def order(steps, errors):
+def order(steps: list[float], errors: list[float | None]) -> float | None:
     pts = [(math.log(h), math.log(e)) for h, e in zip(steps, errors)
            if e is not None and e < 0.5]
     if len(pts) < 2:
@@ -83,7 +85,8 @@ def order(steps, errors):
     return float(np.polyfit(x, y, 1)[0])
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> None:
+    """Run the study, print the tables and write the JSON (module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--stop-time", type=float, default=10.0)
     ap.add_argument("--stability-time", type=float, default=2.0)
@@ -97,6 +100,30 @@ def main(argv=None):
     T = args.stop_time
     refs = {h: monolithic.simulate(None, case, stop_time=T, step=h, outputs=OUTPUTS)[1]
             for h in STEPS}
+    table = error_table(paths, case, T, refs)
+    cand = sorted(float(x) * 1e-3 for x in args.stability_steps.split(","))
+    Ts = args.stability_time
+    stable = largest_stable_steps(paths, case, cand, Ts)
+    evals = evaluation_point_errors(paths, case, T, refs[1e-3])
+    print()
+    print("largest stable step [ms] (of %s, %g s runs):" % (args.stability_steps, Ts))
+    for k, v in stable.items():
+        print(f"  {k:<26} {v if v is not None else 'none'}")
+    print("gauss-seidel + linear at 1 ms, torque error vs evaluation point of the "
+          "Suspension/Tire inputs:")
+    for k, v in evals.items():
+        print(f"  {k:<66} {_pct(v)}")
+    out = {"case": {"speed_kmh": 120, "road_class": "D", "unbalance_g": 40, "seed": 1,
+                    "stop_time": T}, "table": table, "largest_stable_step_ms": stable,
+           "stability_time": Ts, "evaluation_point_torque_error_1ms": evals}
+    atomic_write_text(args.out, json.dumps(out, indent=2) + "\n")
+    print(f"\nwritten {args.out}")
+
+
+def error_table(paths: dict, case: dict, T: float, refs: dict) -> list[dict]:
+    """Per algorithm x extrapolation: relative RMS errors [-] of torque and
+    x_left and wall time [s] at each of :data:`STEPS`, with the convergence
+    orders; prints each row as it is done."""
     table = []
     for alg in ALGORITHMS:
         for ext in EXTRAPOLATIONS:
@@ -114,10 +141,14 @@ def main(argv=None):
             row["order_x_left"] = order(STEPS, row["x_left_error"])
             table.append(row)
             print(_fmt_row(row), flush=True)
+    return table
 
-    # largest stable step
-    cand = sorted(float(x) * 1e-3 for x in args.stability_steps.split(","))
-    Ts = args.stability_time
+
+def largest_stable_steps(paths: dict, case: dict, cand: list[float],
+                         Ts: float) -> dict[str, float | None]:
+    """``"algorithm/extrapolation"`` -> the longest of the increasing steps
+    ``cand`` [s] before the first unbounded ``Ts``-second run, in [ms]
+    (None if even the shortest is unbounded)."""
     sref = {}
     stable = {}
     for alg in ALGORITHMS:
@@ -136,31 +167,25 @@ def main(argv=None):
                 else:
                     break
             stable[f"{alg}/{ext}"] = None if best is None else best * 1e3
-    # evaluation point of the held (zero-order-hold) inputs
+    return stable
+
+
+def evaluation_point_errors(paths: dict, case: dict, T: float,
+                            ref: dict) -> dict[str, float | None]:
+    """Torque error [-] of gauss-seidel at 1 ms (monolithic ``ref`` on that
+    grid) for the held inputs' evaluation point 0, 0.5, 1 (linear), and for
+    the Steering's inputs held (linear, quadratic); None if unbounded."""
     evals = {}
     for theta in (0.0, 0.5, 1.0):
         ep = {"suspension": theta, "tire_left": theta, "tire_right": theta}
         res, _ = cosim(paths, case, T, 1e-3, "gauss-seidel", "linear", ep)
-        ok = bounded(res, refs[1e-3])
-        evals[str(theta)] = rel_rms(res[OUTPUTS[0]], refs[1e-3][OUTPUTS[0]]) if ok else None
+        ok = bounded(res, ref)
+        evals[str(theta)] = rel_rms(res[OUTPUTS[0]], ref[OUTPUTS[0]]) if ok else None
     for ext in ("linear", "quadratic"):
         res, _ = cosim(paths, case, T, 1e-3, "gauss-seidel", ext, input_derivatives=False)
         evals[f"gauss-seidel {ext}, steering inputs held (no input derivatives)"] = \
-            rel_rms(res[OUTPUTS[0]], refs[1e-3][OUTPUTS[0]]) if bounded(res, refs[1e-3]) \
-            else None
-    print()
-    print("largest stable step [ms] (of %s, %g s runs):" % (args.stability_steps, Ts))
-    for k, v in stable.items():
-        print(f"  {k:<26} {v if v is not None else 'none'}")
-    print("gauss-seidel + linear at 1 ms, torque error vs evaluation point of the "
-          "Suspension/Tire inputs:")
-    for k, v in evals.items():
-        print(f"  {k:<66} {_pct(v)}")
-    out = {"case": {"speed_kmh": 120, "road_class": "D", "unbalance_g": 40, "seed": 1,
-                    "stop_time": T}, "table": table, "largest_stable_step_ms": stable,
-           "stability_time": Ts, "evaluation_point_torque_error_1ms": evals}
-    atomic_write_text(args.out, json.dumps(out, indent=2) + "\n")
-    print(f"\nwritten {args.out}")
+            rel_rms(res[OUTPUTS[0]], ref[OUTPUTS[0]]) if bounded(res, ref) else None
+    return evals
 
 
 def _pct(e):
