@@ -273,7 +273,7 @@ def test_cosimulation_equals_the_python_path(fmu_paths, monkeypatch):
     input derivatives, consistent re-reads), 0.5 s at 1 ms, every output
     recorded: with the fast path and with every step in Python, equal to
     1e-10 of each column's RMS (round-off of the Suspension's sums carried
-    through the coupled dynamics; measured 2.6e-13 for ``shimmy run``)."""
+    through the coupled dynamics; measured 2.9e-13 for ``shimmy run``)."""
     from orchestrator.cosim.master import Master
     from orchestrator.cosim.system import Experiment
     from orchestrator.shimmy.system import case_parameters, shimmy_system
