@@ -1,8 +1,12 @@
 """``shimmy``: the command line of shimmy-cosim.
 
-Subcommands live in ``orchestrator/commands/<name>.py``, listed in
-:data:`COMMANDS`; each module exposes ``register(subparsers)`` and a tuple
-``ERRORS`` of its own user-error types (see :mod:`orchestrator.commands`).
+Subcommands live in ``orchestrator/commands/<name>.py``, listed with their
+one-line help in :data:`orchestrator.commands.COMMANDS`; each module
+exposes ``register(subparsers)`` and a tuple ``ERRORS`` of its own
+user-error types (see :mod:`orchestrator.commands`).  Only the module of
+the command being run is imported (``shimmy --help`` imports none of them:
+their numerical dependencies take a second to import), the others are
+listed by name and help line.
 The ``--help`` description names every registered command.  User errors
 (invalid vehicle data, a model that cannot be built, a bad option value)
 print one line on stderr and exit with status 2, never a traceback.
@@ -15,18 +19,9 @@ import importlib
 import sys
 import textwrap
 
-from fmus.suspension.multibody import MultibodyError
-from fmus.suspension.vehicle import VehicleError
-from orchestrator.commands import CliError
+from orchestrator.commands import COMMANDS, CliError, ShortArgumentParser
 
 __all__ = ["COMMANDS", "build_parser", "description", "main"]
-
-#: Command modules under ``orchestrator.commands``, in --help order.
-COMMANDS = ("run", "vehicle", "modes", "spmd", "calibrate", "build_fmus", "export_ssp",
-            "validate", "transfer", "stability", "taguchi", "runup", "report")
-
-#: Exception types reported as a one-line user error (exit status 2).
-USER_ERRORS = (VehicleError, MultibodyError, CliError)
 
 PROG = "shimmy"
 SUMMARY = """\
@@ -55,10 +50,32 @@ def description(commands: list[str]) -> str:
             "Every command takes --vehicle FILE.toml (default: the shipped data set).")
 
 
-def build_parser() -> tuple[argparse.ArgumentParser, tuple[type[BaseException], ...]]:
-    """The argument parser with every command registered, and the exception
-    types reported as one-line user errors."""
-    parser = argparse.ArgumentParser(
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Exception types of every command reported as a one-line user error
+    (exit status 2): invalid vehicle data, a model that cannot be built, a
+    bad option value."""
+    from fmus.suspension.multibody import MultibodyError
+    from fmus.suspension.vehicle import VehicleError
+
+    return (VehicleError, MultibodyError, CliError)
+
+
+def _requested(argv: list[str]) -> str | None:
+    """The subcommand named on the command line (the first argument that
+    is not an option), or None."""
+    for arg in argv:
+        if not arg.startswith("-"):
+            return arg if arg in COMMANDS else None
+    return None
+
+
+def build_parser(argv: list[str] | None = None
+                 ) -> tuple[argparse.ArgumentParser, tuple[type[BaseException], ...]]:
+    """The argument parser and the exception types reported as one-line
+    user errors.  The command that ``argv`` names is registered by its
+    module; every other command is listed with its help line only (without
+    ``argv``, every module is registered)."""
+    parser = ShortArgumentParser(
         prog=PROG, epilog=EPILOG,
         formatter_class=lambda prog: argparse.RawDescriptionHelpFormatter(
             prog, max_help_position=30))
@@ -69,24 +86,30 @@ def build_parser() -> tuple[argparse.ArgumentParser, tuple[type[BaseException], 
         ver = "unknown"
     parser.add_argument("--version", action="version", version=f"%(prog)s {ver}")
     sub = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
-    errors = list(USER_ERRORS)
-    for name in COMMANDS:
-        mod = importlib.import_module(f"orchestrator.commands.{name}")
-        mod.register(sub)
-        errors += list(mod.ERRORS)
+    wanted = set(COMMANDS) if argv is None else {_requested(argv)}
+    errors = []
+    for name, (module, help_) in COMMANDS.items():
+        if name in wanted:
+            mod = importlib.import_module(f"orchestrator.commands.{module}")
+            mod.register(sub)
+            errors += list(mod.ERRORS)
+        else:
+            sub.add_parser(name, help=help_, add_help=False)
     parser.description = description(list(sub.choices))
     return parser, tuple(errors)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``shimmy`` console script; returns the exit status."""
-    parser, errors = build_parser()
-    args = parser.parse_args(argv)  # bad options: argparse prints usage, exits 2
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser, errors = build_parser(argv)
+    args = parser.parse_args(argv)  # bad options: one line on stderr, exit 2
     func = getattr(args, "func", None)
     if func is None:
         # no command (or a command group without its subcommand)
         (getattr(args, "_parser", None) or parser).print_help(sys.stderr)
         return 2
+    errors = errors + user_errors()
     try:
         status = func(args)
         sys.stdout.flush()

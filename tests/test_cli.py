@@ -7,10 +7,13 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from orchestrator import cli
+
+ROOT = Path(__file__).resolve().parents[1]
 
 MODE_KEYS = {"frequency_hz", "damping_ratio", "label", "phase"}
 
@@ -55,21 +58,51 @@ def test_every_command_takes_vehicle():
 
 
 def test_command_modules_exist():
-    """Every module listed in cli.COMMANDS exists (build_parser imports them
-    all, so a missing one is an error, not a silently absent command)."""
+    """Every module listed in cli.COMMANDS exists and registers the command
+    under the listed name with the listed help line (build_parser() imports
+    them all, so a missing one is an error, not a silently absent command)."""
     import importlib.util
 
-    missing = [c for c in cli.COMMANDS
-               if importlib.util.find_spec(f"orchestrator.commands.{c}") is None]
+    missing = [m for m, _ in cli.COMMANDS.values()
+               if importlib.util.find_spec(f"orchestrator.commands.{m}") is None]
     assert not missing, f"command modules missing: {missing}"
+    parser, _ = cli.build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    assert list(sub.choices) == list(cli.COMMANDS)
+    helps = {a.dest: a.help for a in sub._choices_actions}
+    assert helps == {n: h for n, (_, h) in cli.COMMANDS.items()}
+
+
+def test_help_imports_no_command_module():
+    """`shimmy --help` lists every command without importing their modules
+    (nor numpy), which is what keeps it fast; `shimmy run --help` imports
+    only the run command."""
+    code = ("import sys, contextlib, io\n"
+            "from orchestrator import cli\n"
+            "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+            "    try:\n"
+            "        cli.main(sys.argv[1:])\n"
+            "    except SystemExit:\n"
+            "        pass\n"
+            "mods = sorted(m.rsplit('.', 1)[1] for m in sys.modules\n"
+            "              if m.startswith('orchestrator.commands.'))\n"
+            "print(','.join(mods), 'numpy' in sys.modules)\n"
+            "assert 'usage' in out.getvalue()\n")
+    top = subprocess.run([sys.executable, "-c", code, "--help"], capture_output=True,
+                         text=True, cwd=ROOT)
+    assert top.returncode == 0, top.stderr
+    assert top.stdout.strip() == "False", top.stdout  # no command module, no numpy
+    run = subprocess.run([sys.executable, "-c", code, "run", "--help"], capture_output=True,
+                         text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split()[0] == "run", run.stdout
 
 
 def test_help_description_names_every_command():
     parser, _ = cli.build_parser()
     text = " ".join(parser.description.split())
     for name in cli.COMMANDS:
-        # argparse names: the module build_fmus registers `build-fmus`
-        assert name.replace("_", "-") in text, name
+        assert name in text, name
 
 
 def test_modes_json(tmp_path):

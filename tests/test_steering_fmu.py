@@ -853,12 +853,14 @@ def test_shipped_code_is_self_contained():
                 assert node.module.split(".")[0] in absolute, (fname, node.module)
             elif isinstance(node, ast.ImportFrom):
                 assert (node.level, node.module) in relative, (fname, node.level, node.module)
-    # vehicle_vars reads the data set with the standard library only.
+    # vehicle_vars reads the data set with the standard library only (the
+    # framework's atomic write, for dump_vehicle, is standard library too).
     sus = STEERING_DIR.parent / "suspension"
     for fname in ("vehicle_vars.py", "vehicle.py"):
         for node in ast.walk(ast.parse((sus / fname).read_text())):
             if isinstance(node, ast.ImportFrom) and node.level:
-                assert node.module in ("framework.variables", "vehicle"), (fname, node.module)
+                assert node.module in ("framework.variables", "framework.files", "vehicle"), \
+                    (fname, node.module)
 
 
 def test_readme_table_up_to_date():

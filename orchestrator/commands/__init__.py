@@ -36,7 +36,7 @@ import sys
 
 from orchestrator.cosim.files import jsonable
 
-__all__ = ["CliError", "ShortArgumentParser", "MAX_STEPS", "MAX_RECORD_BYTES",
+__all__ = ["COMMANDS", "COMMAND_HELP", "CliError", "ShortArgumentParser", "MAX_STEPS", "MAX_RECORD_BYTES",
            "MAX_SPEED_KMH",
            "check_out_dir", "check_steps", "user_path", "check_fmu_ranges", "fmu_range",
            "add_vehicle_option", "add_json_option", "load_vehicle_arg",
@@ -60,6 +60,34 @@ MAX_STEPS = 10 ** 8
 #: Most memory [bytes] of the recorded outputs of one simulation (float64
 #: rows x columns), 4 GB: what a workstation holds next to the FMUs.
 MAX_RECORD_BYTES = 4 * 10 ** 9
+
+
+#: Subcommand -> (module under orchestrator.commands, one-line help), in
+#: ``--help`` order: the one place a command's help line is written, so
+#: that ``shimmy --help`` lists the commands without importing them.
+COMMANDS = {
+    "run": ("run", 'the main job: co-simulate a shimmy case, summary + CSV + PNGs'),
+    "vehicle": ("vehicle", 'write or check a vehicle data set (TOML)'),
+    "modes": ("modes", 'modal analysis: frequencies, damping, labels, mode-shape PNGs'),
+    "spmd": ("spmd", 'K&C (SPMD rig) analysis: bump steer, camber, caster, KPI, scrub, trail, '
+                     'track change, wheel rate, compliance steer'),
+    "calibrate": ("calibrate", 'fit estimated stiffnesses to target natural frequencies'),
+    "build-fmus": ("build_fmus", 'build Suspension.fmu, Tire.fmu, Road.fmu, Steering.fmu and '
+                                 'Excitation.fmu'),
+    "export-ssp": ("export_ssp", 'write the shimmy system as a self-contained .ssp'),
+    "validate": ("validate", 'check an .ssp/.ssd system without running it'),
+    "transfer": ("transfer", 'transfer paths: wheel longitudinal force -> steering torque (peak '
+                             'table, Bode PNG)'),
+    "stability": ("stability", 'stability map: modal frequency and damping vs speed, self-'
+                               'excited (negative-damping) modes flagged'),
+    "taguchi": ("taguchi", 'Taguchi L27 study of 13 suspension factors: ANOVA, optimum, co-'
+                           'simulated confirmation, mode split'),
+    "runup": ("runup", 'run-up 40-140 km/h with unbalance masses: Campbell, order tracking'),
+    "report": ("report", 'one self-contained HTML report: vehicle, K&C, modes, transfer paths, '
+                         'stability, run-up, Taguchi'),
+}
+#: Subcommand -> its one-line help.
+COMMAND_HELP = {name: help_ for name, (_, help_) in COMMANDS.items()}
 
 
 class ShortArgumentParser(argparse.ArgumentParser):
@@ -132,7 +160,10 @@ def fmu_range(fmu: str | os.PathLike, variable: str) -> tuple[float, float]:
     """``(min, max)`` of a variable of an FMU, from its modelDescription
     (``-inf``/``inf`` where it declares none, or has no such variable);
     an unreadable FMU is a :class:`CliError`."""
-    from orchestrator.cosim.model_description import ModelDescriptionError, read_model_description
+    from orchestrator.cosim.model_description import (
+        ModelDescriptionError,
+        read_model_description,
+    )
 
     try:
         md = read_model_description(fmu)
@@ -251,7 +282,10 @@ def fmu_paths_arg(args, quiet=False):
     from orchestrator.cosim.fmu_cache import FmuDirError, fmu_paths
 
     log = None if quiet else (lambda msg: print(f"shimmy: {msg}", file=sys.stderr))
-    from orchestrator.cosim.model_description import ModelDescriptionError, read_model_description
+    from orchestrator.cosim.model_description import (
+        ModelDescriptionError,
+        read_model_description,
+    )
 
     try:
         paths = fmu_paths(getattr(args, "fmu_dir", None), log=log)

@@ -4,6 +4,7 @@ Excitation) with pythonfmu, completed modelDescription and native loader."""
 from __future__ import annotations
 
 from orchestrator.commands import (
+    COMMAND_HELP,
     CliError,
     add_json_option,
     add_vehicle_option,
@@ -17,8 +18,7 @@ ERRORS = ()
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "build-fmus", help="build Suspension.fmu, Tire.fmu, Road.fmu, Steering.fmu and "
-                           "Excitation.fmu",
+        "build-fmus", help=COMMAND_HELP["build-fmus"],
         description="Build the FMI 2.0 co-simulation FMUs into --out (with --vehicle, its "
                     "values become the parameters' start values). Each FMU ships its "
                     "own copy of the physics under a package name unique to it and to its "

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 
 from orchestrator.commands import (
+    COMMAND_HELP,
     CliError,
     add_json_option,
     add_vehicle_option,
@@ -22,7 +23,7 @@ ERRORS = ()
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "calibrate", help="fit estimated stiffnesses to target natural frequencies",
+        "calibrate", help=COMMAND_HELP["calibrate"],
         description="Bounded least squares on the estimated tire contact, bushing and "
                     "top-mount stiffnesses so that the six standing modes of the seed "
                     "paper's Table 1 (hop, longitudinal, camber; in and out of phase) "

@@ -9,6 +9,7 @@ import math
 import os
 
 from orchestrator.commands import (
+    COMMAND_HELP,
     CliError,
     add_json_option,
     add_vehicle_option,
@@ -66,7 +67,7 @@ def add_case_options(p):
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "export-ssp", help="write the shimmy system as a self-contained .ssp",
+        "export-ssp", help=COMMAND_HELP["export-ssp"],
         description="Write the shipped system (instances suspension, tire_left, "
                     "tire_right, road, steering; every connection; parameter bindings "
                     "from the vehicle data set and the case) as an SSP 1.0 archive with "

@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import os
 
+from orchestrator.analysis.modes import ModesError, check_passive, compute
 from orchestrator.commands import (
+    COMMAND_HELP,
     add_json_option,
     add_vehicle_option,
     load_vehicle_arg,
     nonnegative_int,
     print_json,
 )
-from orchestrator.analysis.modes import ModesError, check_passive, compute
 
 CONDITIONS = ("standing", "rolling")
 DEFAULT_OUT = os.path.join("out", "modes")
@@ -24,7 +25,7 @@ ERRORS = (ModesError,)
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "modes", help="modal analysis: frequencies, damping, labels, mode-shape PNGs",
+        "modes", help=COMMAND_HELP["modes"],
         description="Modal analysis of the 48-coordinate McPherson model by coordinate "
                     "partitioning (Eq. 9-15): natural frequency [Hz], damping ratio "
                     "[-] of the damped mode, label (wheel_hop, wheel_longitudinal, "

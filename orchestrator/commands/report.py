@@ -11,7 +11,13 @@ import textwrap
 import time
 import traceback
 
-from orchestrator.commands import add_json_option, add_vehicle_option, load_vehicle_arg, print_json
+from orchestrator.commands import (
+    COMMAND_HELP,
+    add_json_option,
+    add_vehicle_option,
+    load_vehicle_arg,
+    print_json,
+)
 
 DEFAULT_OUT = os.path.join("out", "report")
 FILENAME = "report.html"
@@ -42,8 +48,7 @@ def register(subparsers):
     from orchestrator.cosim.distributed import add_scheduler_options
 
     p = subparsers.add_parser(
-        "report", help="one self-contained HTML report: vehicle, K&C, modes, transfer "
-                       "paths, stability, run-up, Taguchi",
+        "report", help=COMMAND_HELP["report"],
         description=textwrap.fill(
                     "Run every analysis of the vehicle and gather the tables and plots in "
                     "one self-contained HTML file (inline CSS, PNGs embedded, no external "
@@ -125,8 +130,8 @@ def build_report(vehicle, source, png_dir, quick=False, skip=(), scheduler=None,
                  progress=True, log=_say):
     """Run the sections; returns ``(sections, records)`` where records are
     dicts ``key, title, required, status, reason, seconds``."""
-    from orchestrator.report.html import Raw, unavailable
     from orchestrator.report import sections as rs
+    from orchestrator.report.html import Raw, unavailable
 
     sections, records = [], []
     n = len(SECTIONS)

@@ -4,19 +4,21 @@ system) and summarize the steering-wheel vibration."""
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 
 from fmus.road.road import ROAD_CLASSES
 from orchestrator.analysis.monolithic import MonolithicError
 from orchestrator.commands import (
+    COMMAND_HELP,
     MAX_SPEED_KMH,
     CliError,
     add_json_option,
+    add_vehicle_option,
     check_fmu_ranges,
     check_out_dir,
     check_steps,
-    add_vehicle_option,
     fmu_paths_arg,
     load_vehicle_arg,
     number,
@@ -30,7 +32,13 @@ from orchestrator.cosim.master import (
     EXTRAPOLATIONS,
     MasterError,
 )
-from orchestrator.shimmy.signals import ACCEL, BAND_HZ, DEFAULT_STEP, TORQUE, band_metrics
+from orchestrator.shimmy.signals import (
+    ACCEL,
+    BAND_HZ,
+    DEFAULT_STEP,
+    TORQUE,
+    band_metrics,
+)
 
 ERRORS = (MasterError, MonolithicError)
 
@@ -62,7 +70,7 @@ def _road_class(text):
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "run", help="the main job: co-simulate a shimmy case, summary + CSV + PNGs",
+        "run", help=COMMAND_HELP["run"],
         description="Co-simulate the shipped shimmy system (suspension, two tires, road, "
                     "steering FMUs) at a constant speed on an ISO 8608 random road with a "
                     "static wheel unbalance, and summarize the steering-wheel vibration: "
@@ -116,7 +124,10 @@ def register(subparsers):
 
 def _count_outputs(system):
     """The outputs of every component (what the master records by default)."""
-    from orchestrator.cosim.model_description import ModelDescriptionError, read_model_description
+    from orchestrator.cosim.model_description import (
+        ModelDescriptionError,
+        read_model_description,
+    )
 
     n = 0
     for c in system.components:
@@ -137,6 +148,30 @@ def _check_case_ranges(paths, args):
                                                  "km/h")})
 
 
+def _envelope(t, y, max_points: int = 4000):
+    """At most ``max_points`` points that draw the same line at figure
+    resolution: for long records, the minimum and the maximum of each of
+    ``max_points / 2`` consecutive bins, in time order (a 1000-pixel-wide
+    axis cannot show more; drawing every sample of a 120 s run costs
+    seconds)."""
+    import numpy as np
+
+    n = len(t)
+    if n <= max_points:
+        return t, y
+    k = -(-n // (max_points // 2))  # samples per bin
+    m = n // k
+    tb = np.asarray(t[:m * k]).reshape(m, k)
+    yb = np.asarray(y[:m * k]).reshape(m, k)
+    i_lo, i_hi = yb.argmin(axis=1), yb.argmax(axis=1)
+    first = np.minimum(i_lo, i_hi)
+    second = np.maximum(i_lo, i_hi)
+    rows = np.arange(m)
+    tt = np.column_stack([tb[rows, first], tb[rows, second]]).ravel()
+    yy = np.column_stack([yb[rows, first], yb[rows, second]]).ravel()
+    return np.r_[tt, t[m * k:]], np.r_[yy, y[m * k:]]
+
+
 def _plots(out_dir, t, cols, data, metrics, title):
     import numpy as np
     from matplotlib.figure import Figure
@@ -149,23 +184,27 @@ def _plots(out_dir, t, cols, data, metrics, title):
     fig = Figure(figsize=(10, 2.2 * max(len(wanted), 1) + 0.8))
     for k, c in enumerate(wanted, start=1):
         ax = fig.add_subplot(len(wanted), 1, k)
-        ax.plot(t, data[:, idx[c]], lw=0.7, color="tab:blue")
+        ax.plot(*_envelope(t, data[:, idx[c]]), lw=0.7, color="tab:blue")
         ax.set_ylabel(c, fontsize=8)
         ax.grid(True, lw=0.3)
         ax.tick_params(labelsize=7)
         if k == len(wanted):
             ax.set_xlabel("time [s]")
     fig.suptitle(title, fontsize=11, x=0.02, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    # Fixed margins: tight_layout measures every text and costs more than
+    # drawing the figure.
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.9 / fig.get_figheight(),
+                        top=1.0 - 0.55 / fig.get_figheight(), hspace=0.35)
     paths = {"time_png": save_figure(fig, os.path.join(out_dir, "time.png"))}
 
     psd = metrics.get("psd")
     if psd is None and len(t) > 4 and wanted:
-        from scipy.signal import welch
+        from orchestrator.shimmy.signals import welch_psd
+
         dt = float(t[1] - t[0])
         x = data[:, idx[wanted[0]]]
         n = int(min(len(x), round(2.0 / dt)))
-        psd = welch(x, fs=1.0 / dt, nperseg=n, noverlap=n // 2)
+        psd = welch_psd(x, 1.0 / dt, n, n // 2)
         name = wanted[0]
     else:
         name = ACCEL
@@ -187,7 +226,7 @@ def _plots(out_dir, t, cols, data, metrics, title):
         sub = (f" - band RMS {metrics['accel_band_rms_rad_s2']:.4g} rad/s2, dominant "
                f"{metrics['dominant_frequency_hz']:.3g} Hz")
     ax.set_title(title + sub, fontsize=10, loc="left")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.12, top=0.9)
     paths["spectrum_png"] = save_figure(fig, os.path.join(out_dir, "spectrum.png"))
     return paths
 
@@ -204,15 +243,17 @@ def shimmy_outputs(system):
             + [f"tire_{s}.{o}" for s in ("left", "right") for o in _TIRE])
 
 
-def run(args):
-    import tempfile
+def run(args) -> int:
+    """``shimmy run``: check everything, co-simulate (or simulate the
+    monolithic reference), and publish the files as one result set
+    (:class:`~orchestrator.cosim.resultset.ResultSet`: the lock on ``--out``
+    is taken before any work, an incomplete run goes beside the previous
+    complete set, never over it).  Returns the exit status."""
+    import time
 
-    import numpy as np
+    from orchestrator.cosim.resultset import ResultSet, ResultSetError
 
-    from orchestrator.cosim.master import Master, Result
-    from orchestrator.cosim.system import Experiment
-    from orchestrator.shimmy.system import case_parameters, shimmy_system
-
+    start = time.perf_counter()
     if args.system and args.monolithic:
         raise CliError("--monolithic applies to the shipped system, not to --system")
     check_out_dir(args.out)
@@ -221,80 +262,25 @@ def run(args):
                     DEFAULT_STEP if args.step is None else args.step,
                     len(_monolithic_outputs()) + 1)
     vehicle = load_vehicle_arg(args)
-    tmp = None
     try:
-        if args.system:
-            from orchestrator.cosim import ssp
-            if not os.path.exists(args.system):
-                raise CliError(f"--system {args.system}: no such file")
-            tmp = tempfile.mkdtemp(prefix="shimmy-ssp-")
-            try:
-                system = ssp.read_system(args.system, extract_dir=tmp)
-            except ssp.SspError as exc:
-                raise CliError(f"--system {args.system}: {user_path(exc, tmp, args.system)}") \
-                    from None
-            exp = system.experiment
-            step = exp.step if args.step is None else args.step
-            stop = exp.stop if args.stop_time is None else args.stop_time
-            origin = (f"{os.path.basename(args.system)} stopTime" if args.stop_time is None
-                      else "--stop-time")
-            step_origin = (f"{os.path.basename(args.system)} stepSize" if args.step is None
-                           else "--step")
-            ncols = 1 + _count_outputs(system)
-            check_steps(stop, step, ncols, origin, step_origin, start=exp.start)
-            system.experiment = Experiment(exp.start, stop, step)
-            outputs, case = None, None
-            title = f"{system.name} ({os.path.basename(args.system)})"
-        else:
-            args.step = DEFAULT_STEP if args.step is None else args.step
-            args.stop_time = 10.0 if args.stop_time is None else args.stop_time
-            case = case_parameters(args.speed_kmh, args.road_class, args.unbalance_g, args.seed)
-            paths = None if args.monolithic else fmu_paths_arg(args)
-            if paths is not None:
-                _check_case_ranges(paths, args)
-            exp = Experiment(0.0, args.stop_time, args.step)
-            if args.monolithic:
-                system = None
-            else:
-                system = shimmy_system(paths, vehicle, case, exp)
-                outputs = shimmy_outputs(system)
-            title = (f"{args.speed_kmh:g} km/h, ISO {args.road_class}, "
-                     f"{args.unbalance_g:g} g unbalance")
+        with ResultSet(args.out) as rs:
+            return _run_and_publish(args, vehicle, rs, start)
+    except ResultSetError as exc:
+        raise CliError(str(exc)) from None
 
-        if args.monolithic:
-            import time as _t
 
-            from orchestrator.analysis import monolithic
-            n = args.stop_time / args.step
-            if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
-                raise CliError(f"--stop-time {args.stop_time:g} must be a positive multiple "
-                               f"of --step {args.step:g}")
-            outputs = _monolithic_outputs()
-            t0 = _t.perf_counter()
-            t, y = monolithic.simulate(vehicle, case, stop_time=args.stop_time, step=args.step,
-                                       outputs=outputs)
-            wall = _t.perf_counter() - t0
-            data = np.column_stack([y[c] for c in outputs])
-            res = Result(t, outputs, data, True, None,
-                         {"system": "shimmy (monolithic LTI reference)",
-                          "algorithm": "monolithic", "extrapolation": None,
-                          "step": args.step, "start_time": 0.0, "stop_time": float(t[-1]),
-                          "wall_time_s": wall,
-                          "real_time_factor": float(t[-1]) / wall if wall > 0 else None})
-            title = "monolithic: " + title
-        else:
-            m = Master(system, algorithm=args.algorithm, extrapolation=args.extrapolation,
-                       outputs=outputs, input_derivatives=args.input_derivatives)
-            res = m.run(progress=args.progress)
-    finally:
-        if tmp:
-            import shutil
-            shutil.rmtree(tmp, ignore_errors=True)
+def _run_and_publish(args, vehicle, rs, start: float) -> int:
+    import time
 
+    from orchestrator.cosim.files import atomic_write_text, jsonable
+    from orchestrator.cosim.result import Interruption
+
+    clock = time.perf_counter
+    res, case, title, stepping_from = _simulate(args, vehicle)
+    timing = {"setup_s": stepping_from - start, "stepping_s": clock() - stepping_from}
     cols = res.columns
-    accel = res[ACCEL] if ACCEL in cols else None
-    torque = res[TORQUE] if TORQUE in cols else None
-    metrics = band_metrics(res.time, accel, torque)
+    metrics = band_metrics(res.time, res[ACCEL] if ACCEL in cols else None,
+                           res[TORQUE] if TORQUE in cols else None)
     psd = metrics.pop("psd")
     extra = {"case": None if case is None else {
         "speed_kmh": args.speed_kmh, "road_class": args.road_class,
@@ -302,27 +288,134 @@ def run(args):
         "vehicle": args.vehicle or "shipped default"},
         "metrics": metrics, "metrics_method": band_metrics.__doc__.split("Method: ")[1]
         .split("\n\n")[0].replace("\n", " ").replace("    ", " ").strip()}
-    if system is not None and args.system:
+    if args.system:
         extra["ssp"] = os.path.abspath(args.system)
-    os.makedirs(args.out, exist_ok=True)
     files = {}
     if not args.no_plots and len(res.time) > 1:
-        files.update(_plots(args.out, res.time, cols, res.data, dict(metrics, psd=psd), title))
+        t0 = clock()
+        plots = _plots(rs.dir, res.time, cols, res.data, dict(metrics, psd=psd), title)
+        files.update({k: rs.final_path(v, res.complete) for k, v in plots.items()})
+        timing["plotting_s"] = clock() - t0
     extra["files"] = files
-    written = res.write(args.out, extra=extra)
+    t0 = clock()
+    written = res.write(rs.dir, extra=extra, final_dir=rs.target(res.complete))
+    timing["writing_s"] = clock() - t0
     files.update(written)
     summary = res.summary(extra)
     summary["files"] = files
+    summary["csv"] = written["csv"]
+    summary["timing_s"] = timing
+    # The summary names how long its own writing took: written once more
+    # (a few kB) into the set before the set is published.
+    atomic_write_text(rs.dir / "summary.json",
+                      json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")
+    where = rs.publish(res.complete)
 
+    if isinstance(res.failure, Interruption):
+        print(f"shimmy: {res.failure} (partial results in {where})", file=sys.stderr)
+        return res.exit_status
     if args.json:
         print_json(summary)
     else:
         _print_summary(summary, res, title)
     if not res.complete:
-        if args.json:
-            print(f"shimmy: run incomplete: {res.failure}", file=sys.stderr)
-        return 1
-    return 0
+        print(f"shimmy: run incomplete: {res.failure} (partial results in {where})",
+              file=sys.stderr)
+    return res.exit_status
+
+
+def _simulate(args, vehicle):
+    """The run itself: ``(result, case or None, plot title, time stepping
+    started [perf_counter s])``."""
+    import tempfile
+    import time
+
+    tmp = tempfile.mkdtemp(prefix="shimmy-ssp-") if args.system else None
+    try:
+        if args.system:
+            system, outputs, case, title = _ssp_system(args, tmp)
+        else:
+            system, outputs, case, title = _shipped_system(args, vehicle)
+        if args.monolithic:
+            return _monolithic_run(args, vehicle, case, title)
+        from orchestrator.cosim.master import Master
+
+        m = Master(system, algorithm=args.algorithm, extrapolation=args.extrapolation,
+                   outputs=outputs, input_derivatives=args.input_derivatives)
+        ready = time.perf_counter()
+        return m.run(progress=args.progress), case, title, ready
+    finally:
+        if tmp:
+            import shutil
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _ssp_system(args, tmp):
+    """``--system FILE.ssp``: the system with the experiment checked and
+    the command-line step and stop time applied."""
+    from orchestrator.cosim import ssp
+    from orchestrator.cosim.system import Experiment
+
+    if not os.path.exists(args.system):
+        raise CliError(f"--system {args.system}: no such file")
+    try:
+        system = ssp.read_system(args.system, extract_dir=tmp)
+    except ssp.SspError as exc:
+        raise CliError(f"--system {args.system}: {user_path(exc, tmp, args.system)}") from None
+    exp = system.experiment
+    step = exp.step if args.step is None else args.step
+    stop = exp.stop if args.stop_time is None else args.stop_time
+    name = os.path.basename(args.system)
+    origin = f"{name} stopTime" if args.stop_time is None else "--stop-time"
+    step_origin = f"{name} stepSize" if args.step is None else "--step"
+    check_steps(stop, step, 1 + _count_outputs(system), origin, step_origin, start=exp.start)
+    system.experiment = Experiment(exp.start, stop, step)
+    return system, None, None, f"{system.name} ({name})"
+
+
+def _shipped_system(args, vehicle):
+    """The shipped system for the case options (None for --monolithic)."""
+    from orchestrator.cosim.system import Experiment
+    from orchestrator.shimmy.system import case_parameters, shimmy_system
+
+    args.step = DEFAULT_STEP if args.step is None else args.step
+    args.stop_time = 10.0 if args.stop_time is None else args.stop_time
+    case = case_parameters(args.speed_kmh, args.road_class, args.unbalance_g, args.seed)
+    title = f"{args.speed_kmh:g} km/h, ISO {args.road_class}, {args.unbalance_g:g} g unbalance"
+    if args.monolithic:
+        return None, None, case, title
+    paths = fmu_paths_arg(args)
+    _check_case_ranges(paths, args)
+    system = shimmy_system(paths, vehicle, case, Experiment(0.0, args.stop_time, args.step))
+    return system, shimmy_outputs(system), case, title
+
+
+def _monolithic_run(args, vehicle, case, title):
+    """``--monolithic``: the same columns from the LTI reference; returns
+    as :func:`_simulate`."""
+    import time
+
+    import numpy as np
+
+    from orchestrator.analysis import monolithic
+    from orchestrator.cosim.result import Result
+
+    n = args.stop_time / args.step
+    if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
+        raise CliError(f"--stop-time {args.stop_time:g} must be a positive multiple "
+                       f"of --step {args.step:g}")
+    outputs = _monolithic_outputs()
+    t0 = time.perf_counter()
+    t, y = monolithic.simulate(vehicle, case, stop_time=args.stop_time, step=args.step,
+                               outputs=outputs)
+    wall = time.perf_counter() - t0
+    res = Result(t, outputs, np.column_stack([y[c] for c in outputs]), True, None,
+                 {"system": "shimmy (monolithic LTI reference)",
+                  "algorithm": "monolithic", "extrapolation": None,
+                  "step": args.step, "start_time": 0.0, "stop_time": float(t[-1]),
+                  "wall_time_s": wall,
+                  "real_time_factor": float(t[-1]) / wall if wall > 0 else None})
+    return res, case, "monolithic: " + title, t0
 
 
 def _monolithic_outputs():

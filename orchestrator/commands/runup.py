@@ -10,14 +10,15 @@ import os
 import sys
 
 from orchestrator.commands import (
+    COMMAND_HELP,
     MAX_SPEED_KMH,
     CliError,
-    fmu_range,
-    check_out_dir,
-    check_steps,
     add_json_option,
     add_vehicle_option,
+    check_out_dir,
+    check_steps,
     fmu_paths_arg,
+    fmu_range,
     load_vehicle_arg,
     number,
     positive_int,
@@ -54,7 +55,7 @@ def _masses(text):
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "runup", help="run-up 40-140 km/h with unbalance masses: Campbell, order tracking",
+        "runup", help=COMMAND_HELP["runup"],
         description="The seed paper's chassis-dynamometer experiment: flat road (rollers), "
                     "speed ramp 40 -> 140 km/h at constant acceleration after 2 s at 40 km/h, "
                     "static unbalance masses on the left wheel (plus a residual unbalance, "
@@ -148,11 +149,10 @@ def _table(cases):
 def run(args):
     import json
 
+    from orchestrator.cosim.distributed import set_verbose
     from orchestrator.cosim.files import atomic_write_text, jsonable
     from orchestrator.report.runup_plots import runup_pngs
     from orchestrator.studies.runup import runup_study
-
-    from orchestrator.cosim.distributed import set_verbose
 
     check_args(args)
     vehicle = load_vehicle_arg(args)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 
 from orchestrator.commands import (
+    COMMAND_HELP,
     CliError,
     add_json_option,
     add_vehicle_option,
@@ -44,8 +45,7 @@ def register(subparsers):
     from fmus.suspension.spmd import LOAD_CASES
 
     p = subparsers.add_parser(
-        "spmd", help="K&C (SPMD rig) analysis: bump steer, camber, caster, KPI, scrub, "
-                     "trail, track change, wheel rate, compliance steer",
+        "spmd", help=COMMAND_HELP["spmd"],
         description="Quasi-static K&C analysis on the SPMD rig model (vehicle body fixed, "
                     "rack locked): parallel and opposite wheel travel by a vertical pad "
                     "force (about +-80 mm), longitudinal and lateral force and aligning "

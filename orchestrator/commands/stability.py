@@ -8,11 +8,12 @@ import math
 import os
 
 from orchestrator.commands import (
+    COMMAND_HELP,
     MAX_SPEED_KMH,
     CliError,
     add_json_option,
-    check_out_dir,
     add_vehicle_option,
+    check_out_dir,
     load_vehicle_arg,
     print_json,
 )
@@ -31,8 +32,7 @@ ERRORS = _errors()
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "stability", help="stability map: modal frequency and damping vs speed, "
-                          "self-excited (negative-damping) modes flagged",
+        "stability", help=COMMAND_HELP["stability"],
         description="Eigenvalues of the assembled linear system (rolling suspension, "
                     "linearized tires, steering column) at each speed: natural frequency "
                     "[Hz] and damping ratio [-] of each mode, tracked over speed by MAC and "

@@ -8,6 +8,7 @@ import os
 import sys
 
 from orchestrator.commands import (
+    COMMAND_HELP,
     CliError,
     add_json_option,
     add_vehicle_option,
@@ -45,8 +46,7 @@ MAX_TIME_S = 3600.0
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "taguchi", help="Taguchi L27 study of 13 suspension factors: ANOVA, optimum, "
-                        "co-simulated confirmation, mode split",
+        "taguchi", help=COMMAND_HELP["taguchi"],
         description="Taguchi L27(3^13) study of the steering-wheel vibration in 13-18 Hz "
                     "(seed paper section 5): 13 compliance and geometry factors of the "
                     "wheel longitudinal path at 3 levels (level 2 = the data set), "
@@ -93,10 +93,10 @@ def register(subparsers):
 
 
 def run(args):
+    from orchestrator.cosim.distributed import scheduler_from_args, scheduler_session
     from orchestrator.cosim.files import atomic_write_text, jsonable
     from orchestrator.report.runup_plots import comparison_png
     from orchestrator.report.taguchi_plots import effects_png
-    from orchestrator.cosim.distributed import scheduler_from_args, scheduler_session
     from orchestrator.studies.taguchi_study import run_study
 
     if args.confirm_time < 2.0 and not args.no_confirm:

@@ -9,6 +9,7 @@ import math
 import os
 
 from orchestrator.commands import (
+    COMMAND_HELP,
     MAX_SPEED_KMH,
     CliError,
     add_json_option,
@@ -38,8 +39,7 @@ ERRORS = _errors()
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "transfer", help="transfer paths: wheel longitudinal force -> steering torque "
-                         "(peak table, Bode PNG)",
+        "transfer", help=COMMAND_HELP["transfer"],
         description="Frequency response of the assembled linear system (rolling "
                     "suspension, linearized tires, steering column; python-control) from "
                     "an external longitudinal force at the wheel centre to the steering "

@@ -10,6 +10,7 @@ import tempfile
 import zipfile
 
 from orchestrator.commands import (
+    COMMAND_HELP,
     CliError,
     add_json_option,
     load_vehicle_arg,
@@ -27,7 +28,7 @@ MAX_EXTRACT_BYTES = 2 * 10 ** 9
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "validate", help="check an .ssp/.ssd system without running it",
+        "validate", help=COMMAND_HELP["validate"],
         description="Check a system against the modelDescription of each FMU: unknown "
                     "variables (in connections, connectors and parameter bindings), "
                     "causality and type mismatches, inputs that are neither connected "
@@ -64,7 +65,10 @@ def algebraic_loops(system) -> list[str]:
     :func:`orchestrator.cosim.plan.build_plan`); empty when there are none
     or when the system cannot be planned (its problems are reported)."""
     from orchestrator.cosim.master import MasterError
-    from orchestrator.cosim.model_description import ModelDescriptionError, read_model_description
+    from orchestrator.cosim.model_description import (
+        ModelDescriptionError,
+        read_model_description,
+    )
     from orchestrator.cosim.plan import build_plan
 
     try:

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import os
 
-from orchestrator.commands import CliError, add_json_option, add_vehicle_option, print_json
+from orchestrator.commands import (
+    COMMAND_HELP,
+    CliError,
+    add_json_option,
+    add_vehicle_option,
+    print_json,
+)
 
 #: Exception types of this command reported as user errors (none of its own).
 ERRORS = ()
@@ -12,7 +18,7 @@ ERRORS = ()
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "vehicle", help="write or check a vehicle data set (TOML)",
+        "vehicle", help=COMMAND_HELP["vehicle"],
         description="Write the default vehicle data set to start from, or validate one. "
                     "Every value carries its unit and source in a comment; the right "
                     "side is mirrored from the left (y -> -y).")
