@@ -60,11 +60,10 @@ def _peak(fmu_dir, tmp_path, stop):
 
 
 def test_peak_memory_does_not_grow_with_the_stop_time(fmu_dir, tmp_path):
-    """5 s and 60 s of the shipped system (every Real output, 1 ms).  The
-    in-memory recording holds 55 000 more rows for 60 s: ~22 MB in the
-    array, as much in the result's copy and ~50 MB of CSV text at the
-    write, about 3 MB per simulated second (the same script without
-    ``keep`` peaks 27 MB higher at 10 s than at 1 s), so ~160 MB more.
+    """5 s and 60 s of the shipped system (every Real output, 67 columns,
+    1 ms).  The in-memory recording holds 55 000 more rows for 60 s: 30 MB
+    in the array, as much in the result's copy and the CSV text at the
+    write (this child without ``keep``: 104 MB at 5 s, 372 MB at 60 s).
     Streamed, only the time and the two kept columns grow, 24 B a row =
     1.3 MB; the bound 50 MB leaves room for allocator noise and is far
     below the in-memory growth."""
