@@ -125,8 +125,13 @@ def test_cli_json(fmu_dir, tmp_path):
     assert 0 < s["cases"][0]["peak_amplitude"] < s["cases"][1]["peak_amplitude"]
     assert s["settings"]["resolution_hz"] == pytest.approx(160 / 8192)
     for k in ("campbell_png", "tracking_png", "spectrum_png", "time_png", "summary",
-              "report_html"):
+              "report_html", "contributions_png"):
         assert os.path.getsize(s["files"][k]) > 0
+    # modal contributions at the peak speed, at the wheel-order frequency
+    c = s["modal_contributions"]
+    assert c["speed_kmh"] == pytest.approx(s["cases"][0]["peak_speed_kmh"])
+    assert sum(m["share"] for m in c["modes"]) + c["direct_share"] == pytest.approx(1.0,
+                                                                                abs=1e-12)
     html = open(s["files"]["report_html"]).read()
     assert "Run-up" in html and "data:image/png;base64," in html and 'src="http' not in html
 

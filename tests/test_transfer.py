@@ -246,7 +246,15 @@ def test_cli_transfer_json(tmp_path):
                 "peak_phase_deg"} <= set(row)
     assert {r["input"] for r in doc["paths"]} == set(INPUTS)
     assert any(r["output"] == "steering.steering_torque" for r in doc["paths"])
-    assert len(doc["png"]) == 2
+    assert len(doc["png"]) == 3  # Bode, paths, modal contributions
+    # modal contributions in the shimmy band: torque and wheel acceleration,
+    # shares of the output power summing to one with the direct term
+    assert [c["output"] for c in doc["modal_contributions"]] == [
+        "steering.steering_torque", "steering.steering_wheel_acceleration"]
+    for c in doc["modal_contributions"]:
+        assert c["band_hz"] == [13.0, 18.0]
+        total = sum(m["share"] for m in c["modes"]) + c["direct_share"]
+        assert total == pytest.approx(1.0, abs=1e-12)
     for p in doc["png"]:
         with open(p, "rb") as fh:
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"

@@ -42,6 +42,10 @@ from orchestrator.shimmy.signals import (
 
 ERRORS = (MasterError, MonolithicError)
 
+#: Columns the summary metrics and the time plot read: kept in memory, the
+#: other recorded columns stream to disk.
+_KEEP = (ACCEL, TORQUE, "suspension.x_left", "suspension.rack_y")
+
 DEFAULT_OUT = os.path.join("out", "run")
 
 #: Recorded outputs of the shipped system (the monolithic model has all of them).
@@ -97,6 +101,10 @@ def register(subparsers):
     p.add_argument("--step", type=number("step", 0.0, True, 1.0), default=None,
                    help=f"communication step [s] (default {DEFAULT_STEP:g}; with --system: its "
                         "default experiment)")
+    p.add_argument("--output-interval", metavar="T", type=number("output interval", 0.0, True),
+                   default=None,
+                   help="interval of the rows of results.csv [s], a multiple of --step "
+                        "(default: the step); the summary and plots use these rows")
     p.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM,
                    help=f"master algorithm (default {DEFAULT_ALGORITHM})")
     p.add_argument("--extrapolation", choices=EXTRAPOLATIONS, default=DEFAULT_EXTRAPOLATION,
@@ -172,19 +180,20 @@ def _envelope(t, y, max_points: int = 4000):
     return np.r_[tt, t[m * k:]], np.r_[yy, y[m * k:]]
 
 
-def _plots(out_dir, t, cols, data, metrics, title):
+def _plots(out_dir, res, metrics, title):
     import numpy as np
     from matplotlib.figure import Figure
 
     from orchestrator.report.plots import save_figure
 
-    idx = {c: j for j, c in enumerate(cols)}
+    t, cols = res.time, res.columns
+    idx = set(cols)
     wanted = [c for c in (TORQUE, ACCEL, "suspension.x_left", "suspension.rack_y")
               if c in idx] or list(cols[:4])
     fig = Figure(figsize=(10, 2.2 * max(len(wanted), 1) + 0.8))
     for k, c in enumerate(wanted, start=1):
         ax = fig.add_subplot(len(wanted), 1, k)
-        ax.plot(*_envelope(t, data[:, idx[c]]), lw=0.7, color="tab:blue")
+        ax.plot(*_envelope(t, res[c]), lw=0.7, color="tab:blue")
         ax.set_ylabel(c, fontsize=8)
         ax.grid(True, lw=0.3)
         ax.tick_params(labelsize=7)
@@ -202,7 +211,7 @@ def _plots(out_dir, t, cols, data, metrics, title):
         from orchestrator.shimmy.signals import welch_psd
 
         dt = float(t[1] - t[0])
-        x = data[:, idx[wanted[0]]]
+        x = res[wanted[0]]
         n = int(min(len(x), round(2.0 / dt)))
         psd = welch_psd(x, 1.0 / dt, n, n // 2)
         name = wanted[0]
@@ -276,7 +285,7 @@ def _run_and_publish(args, vehicle, rs, start: float) -> int:
     from orchestrator.cosim.result import Interruption
 
     clock = time.perf_counter
-    res, case, title, stepping_from = _simulate(args, vehicle)
+    res, case, title, stepping_from = _simulate(args, vehicle, rs.dir)
     timing = {"setup_s": stepping_from - start, "stepping_s": clock() - stepping_from}
     cols = res.columns
     metrics = band_metrics(res.time, res[ACCEL] if ACCEL in cols else None,
@@ -293,12 +302,13 @@ def _run_and_publish(args, vehicle, rs, start: float) -> int:
     files = {}
     if not args.no_plots and len(res.time) > 1:
         t0 = clock()
-        plots = _plots(rs.dir, res.time, cols, res.data, dict(metrics, psd=psd), title)
+        plots = _plots(rs.dir, res, dict(metrics, psd=psd), title)
         files.update({k: rs.final_path(v, res.complete) for k, v in plots.items()})
         timing["plotting_s"] = clock() - t0
     extra["files"] = files
     t0 = clock()
     written = res.write(rs.dir, extra=extra, final_dir=rs.target(res.complete))
+    res.discard()  # the streamed rows' temporary folder is inside the set
     timing["writing_s"] = clock() - t0
     files.update(written)
     summary = res.summary(extra)
@@ -324,9 +334,11 @@ def _run_and_publish(args, vehicle, rs, start: float) -> int:
     return res.exit_status
 
 
-def _simulate(args, vehicle):
+def _simulate(args, vehicle, spool_dir):
     """The run itself: ``(result, case or None, plot title, time stepping
-    started [perf_counter s])``."""
+    started [perf_counter s])``.  Only the columns the summary and the
+    plots read (:data:`_KEEP`) stay in memory; the rows stream to a file in
+    ``spool_dir`` (memory does not grow with the run length)."""
     import tempfile
     import time
 
@@ -337,11 +349,16 @@ def _simulate(args, vehicle):
         else:
             system, outputs, case, title = _shipped_system(args, vehicle)
         if args.monolithic:
+            if args.output_interval is not None:
+                raise CliError("--output-interval applies to the co-simulation, not to "
+                               "--monolithic")
             return _monolithic_run(args, vehicle, case, title)
         from orchestrator.cosim.master import Master
 
+        keep = [c for c in _KEEP if c in outputs] if outputs else []
         m = Master(system, algorithm=args.algorithm, extrapolation=args.extrapolation,
-                   outputs=outputs, input_derivatives=args.input_derivatives)
+                   outputs=outputs, input_derivatives=args.input_derivatives,
+                   output_interval=args.output_interval, keep=keep, spool_dir=spool_dir)
         ready = time.perf_counter()
         return m.run(progress=args.progress), case, title, ready
     finally:

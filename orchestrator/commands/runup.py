@@ -151,6 +151,7 @@ def run(args):
 
     from orchestrator.cosim.distributed import set_verbose
     from orchestrator.cosim.files import atomic_write_text, jsonable
+    from orchestrator.report.contributions import contribution_table, contributions_png
     from orchestrator.report.runup_plots import runup_pngs
     from orchestrator.studies.runup import runup_study
 
@@ -179,6 +180,13 @@ def run(args):
                "paper": paper, "files": dict(pngs),
                "vehicle": args.vehicle or "shipped default"}
     os.makedirs(args.out, exist_ok=True)
+    contrib = _peak_contributions(vehicle, rows)
+    if contrib is not None:
+        summary["modal_contributions"] = contribution_table(contrib)
+        if not args.no_plots:
+            summary["files"]["contributions_png"] = contributions_png(
+                [contrib], os.path.join(args.out, "contributions.png"),
+                title="modal contributions at the run-up peak, left unbalance")
     tracking = {"cases": [{"unbalance_g": c["unbalance_g"],
                            "speeds_kmh": c["tracking"]["speeds_kmh"],
                            "amplitude_rad_s2": c["tracking"]["amplitude"],
@@ -208,6 +216,16 @@ def run(args):
     return 0
 
 
+def _peak_contributions(vehicle, rows):
+    """Modal contributions to the wheel-order steering-wheel acceleration
+    at the peak speed of the first analysed case (the linear model: every
+    mass peaks at the same speed), or None if no case has a peak."""
+    from orchestrator.analysis.contributions import unbalance_contributions
+
+    peaks = [r["peak_speed_kmh"] for r in rows if r["peak_speed_kmh"] is not None]
+    return unbalance_contributions(vehicle, speed_kmh=peaks[0]) if peaks else None
+
+
 def _print_summary(summary: dict) -> None:
     """The terminal summary: settings, one row per mass, the paper check, files."""
     s = summary["settings"]
@@ -225,5 +243,11 @@ def _print_summary(summary: dict) -> None:
               f"{fmt(r['band_rms_rad_s2'], '13.4g')} {r['k_scale']:8.3f}")
     print(f"paper ({paper['finding']}): "
           f"{'reproduced' if paper['reproduced'] else 'NOT reproduced'}")
+    c = summary.get("modal_contributions")
+    if c:
+        top = ", ".join(f"{m['label']} {m['phase']} {m['frequency_hz']:.1f} Hz "
+                        f"{100 * m['share']:.1f} %" for m in c["modes"][:3])
+        print(f"modal contributions at {c['speed_kmh']:.1f} km/h (wheel order "
+              f"{c['frequency_hz']:.2f} Hz): {top}")
     for k, v in summary["files"].items():
         print(f"{k}: {v}")

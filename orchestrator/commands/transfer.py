@@ -18,6 +18,7 @@ from orchestrator.commands import (
     positive_int,
     print_json,
 )
+from orchestrator.shimmy.signals import ACCEL, BAND_HZ, TORQUE
 
 DEFAULT_OUT = os.path.join("out", "transfer")
 
@@ -30,8 +31,9 @@ MAX_FREQUENCY_HZ = 1e4
 
 
 def _errors():
+    from orchestrator.analysis.contributions import ContributionError
     from orchestrator.analysis.transfer import TransferError
-    return (TransferError,)
+    return (TransferError, ContributionError)
 
 
 ERRORS = _errors()
@@ -60,6 +62,9 @@ def register(subparsers):
     p.add_argument("--points", metavar="N", type=positive_int, default=2000,
                    help=f"number of frequencies, linearly spaced, <= {MAX_POINTS} "
                         "(default 2000)")
+    p.add_argument("--band", metavar="HZ", type=float, nargs=2, default=list(BAND_HZ),
+                   help="band [Hz] of the modal contributions (default "
+                        f"{BAND_HZ[0]:g} {BAND_HZ[1]:g}: the shimmy band)")
     add_json_option(p)
     p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"folder for the PNGs (default: {DEFAULT_OUT})")
@@ -83,17 +88,29 @@ def check_args(args):
     if not (_finite(args.fmax) and args.fmin < args.fmax <= MAX_FREQUENCY_HZ):
         raise CliError(f"--fmax {args.fmax!r}: allowed a finite frequency > --fmin "
                        f"({args.fmin!r} Hz) and <= {MAX_FREQUENCY_HZ:g} Hz")
+    lo, hi = args.band
+    if not (_finite(lo) and _finite(hi) and 0 <= lo < hi <= MAX_FREQUENCY_HZ):
+        raise CliError(f"--band {lo!r} {hi!r}: allowed 0 <= low < high <= "
+                       f"{MAX_FREQUENCY_HZ:g} Hz")
 
 
 def run(args):
     import numpy as np
 
     from orchestrator.analysis import transfer
+    from orchestrator.analysis.contributions import modal_contributions
+    from orchestrator.report.contributions import (
+        contribution_table,
+        contributions_png,
+        format_contributions,
+    )
 
     check_args(args)
     vehicle = load_vehicle_arg(args)
     f = np.linspace(args.fmin, args.fmax, args.points)
     res = transfer.transfer_paths(vehicle, args.speed_kmh, f)
+    contrib = [modal_contributions(vehicle, args.speed_kmh, output=o, band_hz=tuple(args.band))
+               for o in (TORQUE, ACCEL)]
     pngs = []
     if not args.no_plots:
         name = vehicle["vehicle"]["name"]
@@ -101,10 +118,13 @@ def run(args):
                                       vehicle_name=name))
         pngs.append(transfer.paths_png(res, os.path.join(args.out, "transfer_paths.png"),
                                        vehicle_name=name))
+        pngs.append(contributions_png(contrib, os.path.join(args.out, "contributions.png"),
+                                      title="modal contributions, left wheel Fx"))
     if args.json:
         print_json({"vehicle": args.vehicle or "default", "speed_kmh": args.speed_kmh,
                     "frequency_range_hz": [args.fmin, args.fmax], "points": args.points,
                     "split_residual": res["split_residual"], "paths": res["peaks"],
+                    "modal_contributions": [contribution_table(c) for c in contrib],
                     "png": pngs})
         return 0
     print(f"{vehicle['vehicle']['name']} ({args.vehicle or 'shipped default'}), "
@@ -120,6 +140,9 @@ def run(args):
     print()
     print(f"tie-rod split: |T_left + T_right - T| <= {res['split_residual']:.1e} of the "
           "largest part")
+    for c in contrib:
+        print()
+        print("\n".join(format_contributions(c)))
     for p in pngs:
         print(f"wrote {p}")
     return 0
