@@ -110,6 +110,35 @@ def test_mode_split_criterion(vehicle):
     assert per["split"] and sorted(per["perturbed"]["phase"]) == ["left", "right"]
 
 
+def test_kc_of_every_run_and_the_constrained_optimum(study, vehicle):
+    """Every run carries its K&C, ratio and pass/fail; the constrained
+    optimum passes every default bound by its exact SPMD K&C (recomputed
+    here) and its transfer response, recomputed, is the one reported."""
+    from orchestrator.studies import taguchi_kc as kc
+
+    k = study["kc"]
+    assert len(k["runs"]) == 27 and set(k["constraints"]) == set(kc.KC_QUANTITIES)
+    r2 = k["runs"][1]
+    v2 = kc.kc_values(ts.apply_levels(vehicle, r2["levels"]))
+    for q in kc.KC_QUANTITIES:
+        assert r2["values"][q] == pytest.approx(v2[q], rel=1e-12)
+        assert r2["ratio"][q] == pytest.approx(v2[q] / k["baseline"][q], rel=1e-12)
+    c = study["constrained_optimum"]
+    assert c["found"] and c["kc"]["feasible"]
+    levels = [c["levels"][f.letter] for f in ts.FACTORS]
+    v = ts.apply_levels(vehicle, levels)
+    exact = kc.kc_values(v)
+    for q, (lo, hi) in kc.DEFAULT_CONSTRAINTS.items():
+        assert lo <= exact[q] / k["baseline"][q] <= hi, q
+    assert c["verified"]["response"] == pytest.approx(ts.spectral_response(v)["response"],
+                                                      rel=1e-12)
+    # the constrained optimum cannot beat the unconstrained prediction
+    assert c["predicted_sn_db"] <= study["predicted_sn_db"] + 1e-12
+    p = study["paper_comparison"]
+    assert p["paper"]["delta_eta_db"] == 2.2955
+    assert set(p["significant"]["common"]) <= {"C", "J", "L", "M"}
+
+
 def test_cli_json(tmp_path, fmu_dir):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "orchestrator.cli", "taguchi", "--json", "--response",
@@ -120,7 +149,8 @@ def test_cli_json(tmp_path, fmu_dir):
     assert p.returncode == 0, p.stderr
     r = json.loads(p.stdout)
     for key in ("runs", "factors", "anova", "optimum", "predicted_gain_db",
-                "confirmation_reduction", "mode_split"):
+                "confirmation_reduction", "mode_split", "kc", "constrained_optimum",
+                "paper_comparison"):
         assert key in r, key
     assert len(r["runs"]) == 27
     assert len(r["factors"]) == 13 and all(len(f["levels"]) == 3 for f in r["factors"])

@@ -82,6 +82,14 @@ def register(subparsers):
                    default=10.0,
                    help=f"simulated time of each agreement run [s], 2 .. {MAX_TIME_S:g} "
                         "(default 10)")
+    p.add_argument("--constraints", metavar="FILE.toml", default=None,
+                   help="K&C constraints of the constrained optimum, bounds on the ratio "
+                        "to the initial design per quantity: [constraints.<quantity>] "
+                        "min_ratio = 0.9 (0 < .. <= 1), max_ratio = 1.1 (1 <= .. <= 10); "
+                        "quantities compliance_steer_lateral, "
+                        "compliance_steer_longitudinal, longitudinal_compliance, "
+                        "wheel_rate; a file constrains only the quantities it lists "
+                        "(default: all four within +-10 %%)")
     p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
                    help=f"output folder (default {DEFAULT_OUT})")
     p.add_argument("--fmu-dir", metavar="DIR", default=None,
@@ -112,6 +120,14 @@ def run(args):
     scheduler_from_args(args)  # its option errors before any work
     if args.fmu_dir:
         fmu_paths_arg(args, quiet=True)  # every FMU readable before the first run
+    constraints = None
+    if args.constraints:
+        from orchestrator.studies.taguchi_kc import load_constraints
+
+        try:
+            constraints = load_constraints(args.constraints)
+        except TaguchiStudyError as exc:
+            raise CliError(f"--constraints {exc}") from None
     vehicle = load_vehicle_arg(args)
     log = (lambda msg: print(f"shimmy: {msg}", file=sys.stderr)) if args.progress else None
     try:
@@ -122,7 +138,8 @@ def run(args):
                             confirm_time=args.confirm_time,
                             agreement_runs=() if args.agreement == "none" else (0, 13, 26),
                             agreement_engine=args.agreement,
-                            agreement_time=args.agreement_time, log=log)
+                            agreement_time=args.agreement_time, log=log,
+                            constraints=constraints)
     except TaguchiRunsFailed as exc:
         return _write_partial(args, exc)
     os.makedirs(args.out, exist_ok=True)
@@ -214,6 +231,7 @@ def _print(r):
               f"rad/s2 ({-100 * c['reduction_15hz']:+.1f} %), 13-18 Hz band "
               f"{c['before']['band_rms_rad_s2']:.4g} -> {c['after']['band_rms_rad_s2']:.4g} "
               f"rad/s2 ({-100 * c['reduction_band']:+.1f} %); paper target >= 10 %")
+    _print_kc(r)
     b, s = r["mode_split_before"], r["mode_split_after"]
     print(f"wheel-longitudinal pair (standing): initial "
           f"{b['symmetric']['frequency_hz'][0]:.2f}/{b['symmetric']['frequency_hz'][1]:.2f} Hz "
@@ -229,3 +247,39 @@ def _print(r):
                  else f"  (now {m['label_after']} {m['phase_after']})"))
     for k, p in r["files"].items():
         print(f"{k}: {p}")
+
+
+def _print_kc(r):
+    """K&C constraints, the constrained optimum and the paper comparison."""
+    kc = r.get("kc")
+    if not kc:
+        return
+    print("\nK&C (SPMD, left wheel) of the 27 runs, ratio to the initial design:")
+    for k, q in kc["summary"].items():
+        lo, hi = q["bounds"]
+        bound = "unconstrained" if lo is None else f"{lo:g} .. {hi:g}"
+        print(f"  {k:<30} baseline {kc['baseline'][k]:.4g} {q['unit']:<7} ratio "
+              f"{q['ratio_min']:.3g} .. {q['ratio_max']:.3g}, bound {bound}, "
+              f"{q['runs_passing']}/27 runs pass; unconstrained optimum "
+              f"{kc['optimum']['ratio'][k]:.3g} ({'pass' if kc['optimum']['pass'][k] else 'FAIL'})")
+    c = r["constrained_optimum"]
+    print(f"constrained optimum: {c['predicted_feasible_combinations']} of "
+          f"{c['combinations']} combinations predicted feasible, {len(c['confirmed'])} "
+          "confirmed by SPMD")
+    if c["found"]:
+        print(f"  {c['code']}: predicted gain {c['predicted_gain_db']:.3f} dB, verified "
+              f"{c['verified']['gain_db']:.3f} dB ({c['verified']['response']:.4g} rad/s2)")
+        cc = c.get("confirmation")
+        if cc:
+            print(f"  confirmation: 15 Hz {-100 * cc['reduction_15hz']:+.1f} %, 13-18 Hz band "
+                  f"{-100 * cc['reduction_band']:+.1f} %")
+    else:
+        print("  none of the confirmed candidates satisfies the constraints")
+    p = r["paper_comparison"]
+    red = p["reduction_15hz"]
+    print(f"paper: significant {', '.join(p['paper']['significant'])} (ours "
+          f"{', '.join(p['significant']['ours'])}); delta eta {p['delta_eta_db']['paper']:g} dB "
+          f"(ours {_f(p['delta_eta_db']['unconstrained'], '{:.3f}')} / constrained "
+          f"{_f(p['delta_eta_db']['constrained'], '{:.3f}')}); 15 Hz reduction > 10 % "
+          f"(ours {_f(red['unconstrained'], '{:.3f}')} / constrained "
+          f"{_f(red['constrained'], '{:.3f}')})")

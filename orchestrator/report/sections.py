@@ -425,6 +425,7 @@ def taguchi_blocks(rep: dict, png: str | None = None) -> list:
                         f"{rep.get('response_doc', rep.get('response_kind', ''))}.")]
     blocks += _taguchi_design_tables(rep)
     blocks += _taguchi_results(rep)
+    blocks += _taguchi_constrained(rep)
     blocks += _taguchi_modes(rep)
     if png:
         blocks.append(Image(png, "Main effects (mean S/N per level) and, if run, the "
@@ -506,6 +507,57 @@ def _taguchi_results(rep: dict) -> list:
                            f"{'meets' if target else 'misses'} the paper's 10 % target.",
                            "info" if target else "warning"))
     return blocks
+
+
+def _taguchi_constrained(rep: dict) -> list:
+    """K&C of the runs (ratio to the initial design, bounds, runs passing),
+    the constrained optimum beside the unconstrained one, and the
+    comparison with the paper."""
+    kc, con = rep.get("kc"), rep.get("constrained_optimum")
+    if not kc or not con:
+        return []
+    blocks = [Table(["quantity", "baseline", "unit", "bounds (ratio)", "runs: ratio range",
+                     "runs passing", "unconstrained optimum (ratio)"],
+                    [[k.replace("_", " "), kc["baseline"][k], q["unit"],
+                      "-" if q["bounds"][0] is None else f"{q['bounds'][0]:g} .. "
+                                                         f"{q['bounds'][1]:g}",
+                      f"{q['ratio_min']:.3g} .. {q['ratio_max']:.3g}", q["runs_passing"],
+                      f"{kc['optimum']['ratio'][k]:.3g} "
+                      f"({'pass' if kc['optimum']['pass'][k] else 'fail'})"]
+                     for k, q in kc["summary"].items()],
+                    caption="K&C constraints (SPMD rig, left wheel, zero-load tangents)",
+                    formats=[None, ".4g", None, None, None, None, None])]
+    rows = [["design", rep.get("optimum_code", ""), con.get("code", "none found")],
+            ["predicted gain [dB]", f"{rep['predicted_gain_db']:.2f}",
+             _fmt(con.get("predicted_gain_db"), ".2f")],
+            ["verified gain, transfer response [dB]", f"{rep['verified']['gain_db']:.2f}",
+             _fmt((con.get("verified") or {}).get("gain_db"), ".2f")],
+            ["K&C feasible", "yes" if kc["optimum"]["feasible"] else "no",
+             "yes" if con.get("found") else "-"]]
+    c0, c1 = rep.get("confirmation"), con.get("confirmation")
+    if c0:
+        rows.append(["confirmation: reduction at 15 Hz", f"{100 * c0['reduction_15hz']:.1f} %",
+                     "-" if not c1 else f"{100 * c1['reduction_15hz']:.1f} %"])
+    blocks.append(Table(["", "unconstrained", "K&C-constrained"], rows,
+                        caption=f"Constrained optimum: {con['predicted_feasible_combinations']}"
+                                f" of {con['combinations']} combinations predicted feasible "
+                                f"by the additive K&C models, {len(con['confirmed'])} "
+                                "confirmed by SPMD"))
+    p = rep.get("paper_comparison")
+    if p:
+        blocks.append(Paragraph(
+            f"Paper: significant {', '.join(p['paper']['significant'])} (here "
+            f"{', '.join(p['significant']['ours'])}); delta eta {p['paper']['delta_eta_db']:g} "
+            f"dB (here {p['delta_eta_db']['unconstrained']:.2f} dB unconstrained, "
+            f"{_fmt(p['delta_eta_db']['constrained'], '.2f')} dB constrained); error "
+            f"variance here {p['error_variance']['ours']:.3g} dB^2 "
+            f"({p['error_variance']['error_dof']} dof)."))
+    return blocks
+
+
+def _fmt(x, spec: str) -> str:
+    """``format(x, spec)``, or "-" for None."""
+    return "-" if x is None else format(float(x), spec)
 
 
 def _taguchi_modes(rep: dict) -> list:

@@ -90,6 +90,15 @@ the amplitude spectrum over 14.5-15.5 Hz) and of the 13-18 Hz band RMS,
 ``1 - after / before``; the paper's target is >= 10 %.  The two runs are
 tasks of ``run_tasks`` like the 27 runs.
 
+K&C constraints
+---------------
+The K&C of every run, of the optimum and of a K&C-constrained optimum
+(compliance steer under lateral and longitudinal force, wheel-centre
+longitudinal compliance, wheel rate, each bounded relative to the initial
+design): :mod:`orchestrator.studies.taguchi_kc`.  The constrained optimum's
+co-simulation is compared with the same initial-design run as the
+unconstrained one.
+
 Modes and mode split
 --------------------
 Standing modes (the paper's modal-test condition) before and after, paired
@@ -126,7 +135,7 @@ from orchestrator.shimmy.signals import ACCEL, BAND_HZ, DEFAULT_STEP
 __all__ = ["Factor", "FACTORS", "FACTOR_LETTERS", "apply_levels", "check_design",
            "spectral_response", "cosim_response", "taguchi_run", "run_study", "confirm_task",
            "mode_split", "compare_modes", "confirmation", "agreement",
-           "TaguchiStudyError", "DEFAULT_CASE", "spearman"]
+           "TaguchiStudyError", "DEFAULT_CASE", "spearman", "paper_comparison", "PAPER"]
 
 #: The paper's numerical case.
 DEFAULT_CASE = {"speed_kmh": 120.0, "road_class": "D", "unbalance_g": 40.0, "seed": 1,
@@ -654,12 +663,86 @@ def confirmation(before, after, case=None, duration_s=51.2, settle_s=1.0, step=D
             "spectra": {"before": b, "after": a}}
 
 
+def _confirm_constrained(conf, v_con, v_opt, case, duration_s, settle_s, step, fmu_paths,
+                         scheduler, progress):
+    """Confirmation co-simulation of the constrained optimum against the
+    initial design's run of :func:`confirmation` (``conf``; the same case and
+    road seed): the same keys as its ``before``/``after`` and reductions."""
+    from orchestrator.cosim.distributed import run_tasks
+
+    keys = ("band_rms_rad_s2", "amplitude_15hz", "dominant_frequency_hz")
+    b = conf["before"]
+    if v_con == v_opt:  # the unconstrained optimum is feasible: its run stands
+        a = conf["after"]
+    else:
+        (r,) = run_tasks(confirm_task, [({"vehicle": v_con, "case": case,
+                                          "duration_s": duration_s, "settle_s": settle_s,
+                                          "step": step, "fmu_paths": fmu_paths},)],
+                         scheduler=scheduler, progress=progress,
+                         label="constrained confirmation run")
+        a = {k: r[k] for k in keys}
+    return {"method": conf["method"], "before": b, "after": a,
+            "reduction_15hz": 1.0 - a["amplitude_15hz"] / b["amplitude_15hz"],
+            "reduction_band": 1.0 - a["band_rms_rad_s2"] / b["band_rms_rad_s2"]}
+
+
+#: The seed paper's Taguchi results (section 5): significant factors,
+#: optimum, predicted gain and the measured reduction at 15 Hz.
+PAPER = {"significant": ["C", "J", "L", "M"],
+         "optimum_code": "A2 B3 C3 D2 E1 F1 G2 H1 I2 J2 K2 L2 M1",
+         "delta_eta_db": 2.2955, "reduction_15hz_min": 0.10}
+
+
+def paper_comparison(rep: dict) -> dict:
+    """Point-by-point comparison of a study report with :data:`PAPER`:
+    significant factors, error variance, delta eta (predicted gain [dB]),
+    15 Hz reduction, optimum levels, for the unconstrained and the
+    constrained optimum."""
+    con = rep.get("constrained_optimum") or {}
+    sig = rep["significant"]
+
+    def levels_match(code):
+        if not code:
+            return None
+        ours, theirs = code.split(), PAPER["optimum_code"].split()
+        return sum(a == b for a, b in zip(ours, theirs))
+
+    def red(conf):
+        return None if not conf else conf["reduction_15hz"]
+
+    out = {"paper": dict(PAPER, error_variance=None,
+                         error_variance_note="not quoted in the project's sources"),
+           "significant": {"ours": sig, "common": [k for k in sig if k in PAPER["significant"]],
+                           "paper_only": [k for k in PAPER["significant"] if k not in sig],
+                           "ours_only": [k for k in sig if k not in PAPER["significant"]]},
+           "error_variance": {"ours": rep["error_variance"], "error_dof": rep["error_dof"],
+                              "paper": None},
+           "delta_eta_db": {"paper": PAPER["delta_eta_db"],
+                            "unconstrained": rep["predicted_gain_db"],
+                            "constrained": con.get("predicted_gain_db")},
+           "reduction_15hz": {"paper_min": PAPER["reduction_15hz_min"],
+                              "unconstrained": rep.get("confirmation_reduction"),
+                              "constrained": red(con.get("confirmation"))},
+           "optimum_levels_equal_to_paper": {
+               "unconstrained": levels_match(rep["optimum_code"]),
+               "constrained": levels_match(con.get("code")), "of": len(FACTORS)}}
+    for k in ("unconstrained", "constrained"):
+        r = out["reduction_15hz"][k]
+        out["reduction_15hz"][f"{k}_meets_paper"] = None if r is None else \
+            bool(r > PAPER["reduction_15hz_min"])
+    return out
+
+
 # -------------------------------------------------------------------- study
 def run_study(vehicle=None, response="transfer", scheduler="serial", progress=False,
               case=None, stop_time=10.0, step=DEFAULT_STEP, fmu_dir=None, confirm=True,
               confirm_time=51.2, settle_time=1.0, agreement_runs=(0, 13, 26),
-              agreement_engine="monolithic", agreement_time=10.0, log=None):
-    """The whole study: 27 runs, analysis, verification, modes, confirmation.
+              agreement_engine="monolithic", agreement_time=10.0, log=None,
+              constraints=None):
+    """The whole study: 27 runs, analysis, verification, modes, confirmation,
+    K&C of every run and the K&C-constrained optimum
+    (:mod:`orchestrator.studies.taguchi_kc`; ``constraints``: name ->
+    (min_ratio, max_ratio), default +-10 % on all four quantities).
 
     Returns a JSON-able report dict (see ``shimmy taguchi --help``).
     """
@@ -710,6 +793,14 @@ def run_study(vehicle=None, response="transfer", scheduler="serial", progress=Fa
     timings["verification_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    from orchestrator.studies.taguchi_kc import kc_study
+
+    say("K&C of the 27 runs and the constrained optimum")
+    kcs = kc_study(vehicle, X, res.sn, res, pred_init, ver["initial"]["sn_db"], c, constraints)
+    v_con = kcs["constrained"].pop("_vehicle")
+    timings["kc_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
     split_before = mode_split(v_init)
     split_after = mode_split(v_opt)
     modes = compare_modes(v_init, v_opt)
@@ -730,6 +821,12 @@ def run_study(vehicle=None, response="transfer", scheduler="serial", progress=Fa
         conf = confirmation(v_init, v_opt, c, confirm_time, settle_time, step, paths,
                             scheduler, progress)
         timings["confirmation_s"] = time.perf_counter() - t0
+        if v_con is not None:
+            t0 = time.perf_counter()
+            kcs["constrained"]["confirmation"] = _confirm_constrained(
+                conf, v_con, v_opt, c, confirm_time, settle_time, step, paths, scheduler,
+                progress)
+            timings["constrained_confirmation_s"] = time.perf_counter() - t0
 
     fx = [r.get("fx_path") for r in results]
     report = {
@@ -776,8 +873,12 @@ def run_study(vehicle=None, response="transfer", scheduler="serial", progress=Fa
         "mode_split_before": split_before,
         "mode_split_after": split_after,
         "mode_split": bool(split_after["split"] and not split_before["split"]),
+        "kc": kcs["kc"],
+        "constrained_optimum": kcs["constrained"],
+        "paper_comparison": None,
         "timings_s": timings,
     }
+    report["paper_comparison"] = paper_comparison(report)
     report["_spectra"] = None if conf is None else conf["spectra"]
-    report["_vehicles"] = {"initial": v_init, "optimum": v_opt}
+    report["_vehicles"] = {"initial": v_init, "optimum": v_opt, "constrained": v_con}
     return report
