@@ -258,10 +258,11 @@ def _print_kc(r):
     for k, q in kc["summary"].items():
         lo, hi = q["bounds"]
         bound = "unconstrained" if lo is None else f"{lo:g} .. {hi:g}"
+        verdict = "pass" if kc["optimum"]["pass"][k] else "FAIL"
         print(f"  {k:<30} baseline {kc['baseline'][k]:.4g} {q['unit']:<7} ratio "
               f"{q['ratio_min']:.3g} .. {q['ratio_max']:.3g}, bound {bound}, "
               f"{q['runs_passing']}/27 runs pass; unconstrained optimum "
-              f"{kc['optimum']['ratio'][k]:.3g} ({'pass' if kc['optimum']['pass'][k] else 'FAIL'})")
+              f"{kc['optimum']['ratio'][k]:.3g} ({verdict})")
     c = r["constrained_optimum"]
     print(f"constrained optimum: {c['predicted_feasible_combinations']} of "
           f"{c['combinations']} combinations predicted feasible, {len(c['confirmed'])} "

@@ -19,7 +19,8 @@ rig (:mod:`fmus.suspension.spmd`, left wheel, at the rig's design start):
 Each constraint bounds the ratio ``r = value / baseline`` (baseline: the
 initial design, every factor at level 2): ``min_ratio <= r <= max_ratio``;
 the defaults are 0.9 .. 1.1 (+-10 %) for all four.  A constraint file
-(TOML) replaces the defaults; a quantity it does not list is unconstrained::
+(TOML) replaces the defaults; a quantity it does not list is unconstrained,
+a bound it leaves out is the default::
 
     [constraints.compliance_steer_lateral]
     min_ratio = 0.9      # 0 < min_ratio <= 1
@@ -68,10 +69,6 @@ KC_QUANTITIES = {
 
 #: Default bounds on ``value / baseline``: +-10 % on every quantity.
 DEFAULT_CONSTRAINTS = {k: (0.9, 1.1) for k in KC_QUANTITIES}
-
-#: Allowed ranges of the bounds (the baseline itself must be feasible).
-MIN_RATIO_RANGE = (0.0, 1.0)    # 0 < min_ratio <= 1
-MAX_RATIO_RANGE = (1.0, 10.0)   # 1 <= max_ratio <= 10
 
 
 class KcConstraintError(TaguchiStudyError):
@@ -152,13 +149,13 @@ def check_constraints(constraints: Mapping, where: str = "constraints") -> dict:
             lo, hi = bounds.get("min_ratio", 0.9), bounds.get("max_ratio", 1.1)
         else:
             lo, hi = bounds
-        for key, val, (a, b), ok in (
-                ("min_ratio", lo, MIN_RATIO_RANGE, lambda x: 0.0 < x <= 1.0),
-                ("max_ratio", hi, MAX_RATIO_RANGE, lambda x: 1.0 <= x <= 10.0)):
+        # The initial design must satisfy its own constraints: 0 < min <= 1 <= max.
+        for key, val, ok, rng in (
+                ("min_ratio", lo, lambda x: 0.0 < x <= 1.0, "0 < min_ratio <= 1"),
+                ("max_ratio", hi, lambda x: 1.0 <= x <= 10.0, "1 <= max_ratio <= 10")):
             good = isinstance(val, (int, float)) and not isinstance(val, bool) \
                 and math.isfinite(val) and ok(val)
             if not good:
-                rng = f"0 < {key} <= 1" if key == "min_ratio" else f"1 <= {key} <= 10"
                 raise KcConstraintError(f"{where}.{name}.{key} = {val!r}: allowed {rng} "
                                         "(ratio to the initial design)")
         out[name] = (float(lo), float(hi))
