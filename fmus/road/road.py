@@ -56,7 +56,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import k1
 
 __all__ = ["ROAD_CLASSES", "GD_N0", "N0", "WAVINESS", "N_MIN", "N_MAX", "RoadError",
            "class_psd", "coherence_model", "RoadProfile", "SpeedProfile", "generate_road"]
@@ -101,6 +100,10 @@ def coherence_model(n, track_width):
     """Left/right coherence g(n) = Omega B K1(Omega B) of an isotropic road
     (Omega = 2 pi n); g -> 1 as n -> 0.  Squared, it is what
     ``scipy.signal.coherence`` estimates."""
+    # Imported here: scipy.special costs a noticeable share of a command's
+    # start, and only the coherence model needs it.
+    from scipy.special import k1
+
     x = 2.0 * math.pi * np.asarray(n, dtype=float) * track_width
     with np.errstate(invalid="ignore", over="ignore"):
         g = x * k1(np.where(x > 0.0, x, 1.0))

@@ -63,6 +63,7 @@ from fmus.suspension.mcpherson import build_suspension
 from fmus.suspension.statespace import state_space_matrices
 from fmus.suspension.steering_gear import GearParameters, with_steering_gear
 from fmus.tire import tire as tire_physics
+from orchestrator.analysis.errors import MonolithicError
 from orchestrator.shimmy.parameters import component_parameters
 from orchestrator.shimmy.system import case_parameters
 
@@ -75,10 +76,6 @@ __all__ = ["MonolithicError", "linear_system", "exogenous_signals", "simulate", 
 
 SIDES = ("left", "right")
 TIRE_EXOGENOUS = ("Fx_ext",) + tuple(tire_physics.EXOGENOUS)
-
-
-class MonolithicError(ValueError):
-    """The case cannot be represented by the monolithic LTI model."""
 
 
 def _ss(control, A, B, C, D, inputs, outputs, name):

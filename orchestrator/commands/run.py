@@ -9,7 +9,7 @@ import os
 import sys
 
 from fmus.road.road import ROAD_CLASSES
-from orchestrator.analysis.monolithic import MonolithicError
+from orchestrator.analysis.errors import MonolithicError
 from orchestrator.commands import (
     COMMAND_HELP,
     MAX_SPEED_KMH,
