@@ -21,6 +21,13 @@ from bad_inputs import BAD_INPUTS
 from orchestrator import cli
 from orchestrator.commands import ShortArgumentParser
 
+
+def test_cli_uses_the_one_line_parser():
+    """Every argparse error is one line: the parser (and so every
+    subcommand's parser) is a ShortArgumentParser."""
+    parser, _ = cli.build_parser()
+    assert isinstance(parser, ShortArgumentParser)
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 #: Seconds a row may take at most: every row is refused before any
@@ -87,9 +94,6 @@ def test_table_ids_unique():
 @pytest.mark.parametrize("row_id, argv, code, pattern", BAD_INPUTS,
                          ids=[row[0] for row in BAD_INPUTS])
 def test_bad_input(row_id, argv, code, pattern, placeholders, tmp_path):
-    wired = isinstance(cli.build_parser()[0], ShortArgumentParser)
-    if row_id.endswith("@argparse") and not wired:
-        pytest.skip("orchestrator.cli does not use ShortArgumentParser yet")
     cache = tmp_path / "cache"
     cache.mkdir()
     values = dict(placeholders, out=str(tmp_path / "out"))
@@ -97,10 +101,6 @@ def test_bad_input(row_id, argv, code, pattern, placeholders, tmp_path):
     res = _shimmy(argv, tmp_path, {"SHIMMY_CACHE_DIR": str(cache)})
     lines = res.stderr.strip().splitlines()
     assert "Traceback" not in res.stderr, res.stderr
-    if not wired and lines and lines[0].startswith("usage:"):
-        # argparse's own usage block until cli.py builds a ShortArgumentParser
-        assert res.returncode == code and re.search(pattern, lines[-1]), res.stderr
-        pytest.skip("argparse error with the usage block: cli.py not wired yet")
     assert len(lines) == 1, res.stderr
     assert res.returncode == code, (res.returncode, res.stderr)
     assert re.search(pattern, lines[0]), (pattern, lines[0])
