@@ -126,6 +126,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -135,7 +136,8 @@ from orchestrator.shimmy.signals import ACCEL, BAND_HZ, DEFAULT_STEP
 __all__ = ["Factor", "FACTORS", "FACTOR_LETTERS", "apply_levels", "check_design",
            "spectral_response", "cosim_response", "taguchi_run", "run_study", "confirm_task",
            "mode_split", "compare_modes", "confirmation", "agreement",
-           "TaguchiStudyError", "DEFAULT_CASE", "spearman", "paper_comparison", "PAPER"]
+           "TaguchiStudyError", "TaguchiRunsFailed", "TaguchiStageFailed", "DEFAULT_CASE",
+           "spearman", "paper_comparison", "PAPER"]
 
 #: The paper's numerical case.
 DEFAULT_CASE = {"speed_kmh": 120.0, "road_class": "D", "unbalance_g": 40.0, "seed": 1,
@@ -733,124 +735,228 @@ def paper_comparison(rep: dict) -> dict:
     return out
 
 
+class TaguchiStageFailed(RuntimeError):
+    """A stage after the 27 runs failed (verification, K&C, modes, agreement
+    check, confirmation): the runs, the ANOVA and the optimum stand.
+
+    Attributes
+    ----------
+    report : dict
+        The report of :func:`run_study` with what finished (the later
+        stages' keys None), ``complete`` False and ``failed_stage``
+        (``{"stage", "cause"}``, the cause on one line).
+    stage, cause : str
+        The failed stage and its one-line cause.
+    """
+
+    def __init__(self, report: dict, stage: str, cause: str):
+        self.report, self.stage, self.cause = report, stage, cause
+        super().__init__(f"{stage} failed: {cause}")
+
+
 # -------------------------------------------------------------------- study
 def run_study(vehicle=None, response="transfer", scheduler="serial", progress=False,
               case=None, stop_time=10.0, step=DEFAULT_STEP, fmu_dir=None, confirm=True,
               confirm_time=51.2, settle_time=1.0, agreement_runs=(0, 13, 26),
               agreement_engine="monolithic", agreement_time=10.0, log=None,
-              constraints=None):
+              constraints=None) -> dict:
     """The whole study: 27 runs, analysis, verification, modes, confirmation,
     K&C of every run and the K&C-constrained optimum
     (:mod:`orchestrator.studies.taguchi_kc`; ``constraints``: name ->
     (min_ratio, max_ratio), default +-10 % on all four quantities).
 
     Returns a JSON-able report dict (see ``shimmy taguchi --help``).
+
+    Raises
+    ------
+    TaguchiRunsFailed
+        Some of the 27 runs failed (no ANOVA).
+    TaguchiStageFailed
+        A stage after the runs failed; its ``report`` keeps what finished.
     """
-    from orchestrator.analysis.taguchi import analyze, l27, sn_ratio
+    o = SimpleNamespace(
+        vehicle=default_vehicle() if vehicle is None else vehicle, response=response,
+        scheduler=scheduler, progress=progress, case=_case(case), stop_time=stop_time,
+        step=step, confirm=confirm, confirm_time=confirm_time, settle_time=settle_time,
+        agreement_runs=agreement_runs, agreement_engine=agreement_engine,
+        agreement_time=agreement_time, say=log or (lambda msg: None),
+        constraints=constraints,
+        paths=_fmu_paths(fmu_dir) if response == "cosim" or confirm else None)
+    s = _runs_and_analysis(o)
+    for name, stage in _STAGES:
+        try:
+            stage(o, s)
+        except Exception as exc:  # noqa: BLE001 - any failure keeps the finished stages
+            cause = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+            report = dict(_report(o, s), complete=False,
+                          failed_stage={"stage": name, "cause": cause})
+            raise TaguchiStageFailed(report, name, cause) from exc
+    return _report(o, s)
 
-    vehicle = default_vehicle() if vehicle is None else vehicle
-    c = _case(case)
-    timings = {}
-    X = l27()
-    say = log or (lambda msg: None)
-    need_fmus = response == "cosim" or confirm
-    paths = _fmu_paths(fmu_dir) if need_fmus else None
 
-    t0 = time.perf_counter()
-    args = [{"vehicle": vehicle, "levels": X[r].tolist(), "response": response, "case": c,
-             "stop_time": stop_time, "step": step, "fmu_paths": paths} for r in range(27)]
-    say(f"27 runs ({response} response)")
+def _runs_and_analysis(o) -> dict:
+    """The 27 runs and their ANOVA: the study state the stages add to."""
+    from orchestrator.analysis.taguchi import analyze, l27
     from orchestrator.cosim.distributed import TaskError
 
+    X = l27()
+    t0 = time.perf_counter()
+    args = [{"vehicle": o.vehicle, "levels": X[r].tolist(), "response": o.response,
+             "case": o.case, "stop_time": o.stop_time, "step": o.step, "fmu_paths": o.paths}
+            for r in range(27)]
+    o.say(f"27 runs ({o.response} response)")
     try:
-        results = _run_all(args, scheduler, progress)
+        results = _run_all(args, o.scheduler, o.progress)
     except TaskError as exc:
-        raise TaguchiRunsFailed(_partial(exc, X, response)) from None
-    timings["runs_s"] = time.perf_counter() - t0
+        raise TaguchiRunsFailed(_partial(exc, X, o.response)) from None
+    timings = {"runs_s": time.perf_counter() - t0}
     y = np.array([r["response"] for r in results])
     if not np.all(np.isfinite(y) & (y > 0)):
         raise TaguchiStudyError("a run gave a non-finite or non-positive response")
+    res = analyze(X, y, goal="smaller", on="sn", factor_names=[f.letter for f in FACTORS],
+                  pool=True)
+    pred_init = res.mean + sum(res.level_means[k][1] - res.mean for k in res.significant)
+    return {"X": X, "results": results, "y": y, "res": res, "pred_init": pred_init,
+            "timings": timings}
 
-    names = [f.letter for f in FACTORS]
-    res = analyze(X, y, goal="smaller", on="sn", factor_names=names, pool=True)
-    sig = res.significant
-    nominal = {f.letter: 2 for f in FACTORS}
-    pred_init = res.mean + sum(res.level_means[k][1] - res.mean for k in sig)
-    gain = res.predicted - pred_init
 
-    # Verification with the transfer response at the initial design and the optimum.
+def _verification_stage(o, s: dict) -> None:
+    """The transfer response at the initial design and the optimum."""
+    from orchestrator.analysis.taguchi import sn_ratio
+
     t0 = time.perf_counter()
-    v_init = apply_levels(vehicle, nominal)
-    v_opt = apply_levels(vehicle, res.optimum)
+    s["v_init"] = apply_levels(o.vehicle, {f.letter: 2 for f in FACTORS})
+    s["v_opt"] = apply_levels(o.vehicle, s["res"].optimum)
     ver = {}
-    for name, v in (("initial", v_init), ("optimum", v_opt)):
-        r = spectral_response(v, c)
+    for name, v in (("initial", s["v_init"]), ("optimum", s["v_opt"])):
+        r = spectral_response(v, o.case)
         ver[name] = {"response": r["response"], "sn_db": float(sn_ratio([r["response"]])[0]),
                      "road_rms": r["road_rms"], "unbalance_rms": r["unbalance_rms"],
                      "fx_path": r["fx_path"]}
     ver["gain_db"] = ver["optimum"]["sn_db"] - ver["initial"]["sn_db"]
     ver["reduction"] = 1.0 - ver["optimum"]["response"] / ver["initial"]["response"]
-    timings["verification_s"] = time.perf_counter() - t0
+    s["ver"] = ver
+    s["timings"]["verification_s"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
+
+def _kc_stage(o, s: dict) -> None:
+    """K&C of the 27 runs and the constrained optimum."""
     from orchestrator.studies.taguchi_kc import kc_study
 
-    say("K&C of the 27 runs and the constrained optimum")
-    kcs = kc_study(vehicle, X, res.sn, res, pred_init, ver["initial"]["sn_db"], c, constraints)
-    v_con = kcs["constrained"].pop("_vehicle")
-    timings["kc_s"] = time.perf_counter() - t0
-
     t0 = time.perf_counter()
-    split_before = mode_split(v_init)
-    split_after = mode_split(v_opt)
-    modes = compare_modes(v_init, v_opt)
-    timings["modes_s"] = time.perf_counter() - t0
+    o.say("K&C of the 27 runs and the constrained optimum")
+    kcs = kc_study(o.vehicle, s["X"], s["res"].sn, s["res"], s["pred_init"],
+                   s["ver"]["initial"]["sn_db"], o.case, o.constraints)
+    s["v_con"] = kcs["constrained"].pop("_vehicle")
+    s["kcs"] = kcs
+    s["timings"]["kc_s"] = time.perf_counter() - t0
 
-    agree = None
-    if agreement_runs:
+
+def _modes_stage(o, s: dict) -> None:
+    """Standing modes before/after and the split of the wheel-longitudinal pair."""
+    t0 = time.perf_counter()
+    s["split_before"] = mode_split(s["v_init"])
+    s["split_after"] = mode_split(s["v_opt"])
+    s["modes"] = compare_modes(s["v_init"], s["v_opt"])
+    s["timings"]["modes_s"] = time.perf_counter() - t0
+
+
+def _agreement_stage(o, s: dict) -> None:
+    """The time-domain check of the transfer response on the agreement runs."""
+    if not o.agreement_runs:
+        return
+    t0 = time.perf_counter()
+    o.say(f"agreement check on runs {[r + 1 for r in o.agreement_runs]} "
+          f"({o.agreement_engine})")
+    s["agree"] = agreement(o.vehicle, o.agreement_runs, o.case, o.agreement_engine,
+                           o.agreement_time, o.step, o.paths)
+    s["timings"]["agreement_s"] = time.perf_counter() - t0
+
+
+def _confirmation_stage(o, s: dict) -> None:
+    """The confirmation co-simulations of the optimum and of the constrained
+    optimum against the initial design."""
+    if not o.confirm:
+        return
+    t0 = time.perf_counter()
+    o.say(f"confirmation co-simulations, 2 x {o.settle_time + o.confirm_time:g} s")
+    s["conf"] = conf = confirmation(s["v_init"], s["v_opt"], o.case, o.confirm_time,
+                                    o.settle_time, o.step, o.paths, o.scheduler, o.progress)
+    s["timings"]["confirmation_s"] = time.perf_counter() - t0
+    if s["v_con"] is not None:
         t0 = time.perf_counter()
-        say(f"agreement check on runs {[r + 1 for r in agreement_runs]} ({agreement_engine})")
-        agree = agreement(vehicle, agreement_runs, c, agreement_engine, agreement_time, step,
-                          paths)
-        timings["agreement_s"] = time.perf_counter() - t0
+        s["kcs"]["constrained"]["confirmation"] = _confirm_constrained(
+            conf, s["v_con"], s["v_opt"], o.case, o.confirm_time, o.settle_time, o.step,
+            o.paths, o.scheduler, o.progress)
+        s["timings"]["constrained_confirmation_s"] = time.perf_counter() - t0
 
-    conf = None
-    if confirm:
-        t0 = time.perf_counter()
-        say(f"confirmation co-simulations, 2 x {settle_time + confirm_time:g} s")
-        conf = confirmation(v_init, v_opt, c, confirm_time, settle_time, step, paths,
-                            scheduler, progress)
-        timings["confirmation_s"] = time.perf_counter() - t0
-        if v_con is not None:
-            t0 = time.perf_counter()
-            kcs["constrained"]["confirmation"] = _confirm_constrained(
-                conf, v_con, v_opt, c, confirm_time, settle_time, step, paths, scheduler,
-                progress)
-            timings["constrained_confirmation_s"] = time.perf_counter() - t0
 
+#: The stages after the 27 runs, in order, with the name a failure reports.
+_STAGES = (("verification", _verification_stage), ("K&C", _kc_stage),
+           ("modes", _modes_stage), ("agreement check", _agreement_stage),
+           ("confirmation", _confirmation_stage))
+
+
+def _report(o, s: dict) -> dict:
+    """The report of the study state ``s`` (a stage that did not run: its
+    keys None)."""
+    res, results, conf = s["res"], s["results"], s.get("conf")
     fx = [r.get("fx_path") for r in results]
+    sb, sa, kcs = s.get("split_before"), s.get("split_after"), s.get("kcs")
     report = {
         "study": "Taguchi L27(3^13), smaller-the-better, steering-wheel acceleration "
                  "13-18 Hz",
-        "vehicle": vehicle["vehicle"]["name"],
-        "case": c,
-        "response_kind": response,
-        "response_doc": ("expected 13-18 Hz band RMS of the steering-wheel rotational "
-                         "acceleration [rad/s^2] at 120 km/h, ISO 8608 D, 40 g left "
-                         "unbalance, from the LTI transfer functions (road PSD + "
-                         "unbalance line)") if response == "transfer" else
-                        ("13-18 Hz band RMS of the co-simulated steering-wheel rotational "
-                         f"acceleration [rad/s^2], {stop_time:g} s, Welch 2 s"),
+        "vehicle": o.vehicle["vehicle"]["name"],
+        "case": o.case,
+        "response_kind": o.response,
+        "response_doc": _response_doc(o.response, o.stop_time),
         "factors": [f.as_dict() for f in FACTORS],
-        "array": X.tolist(),
+        "array": s["X"].tolist(),
         "runs": [{"run": i + 1, "levels": r["levels"], "response": r["response"],
-                  "sn_db": float(s), **{k: r[k] for k in ("road_rms", "unbalance_rms",
-                                                          "fx_path", "dominant_frequency_hz",
-                                                          "amplitude_15hz") if k in r}}
-                 for i, (r, s) in enumerate(zip(results, res.sn))],
+                  "sn_db": float(sn), **{k: r[k] for k in ("road_rms", "unbalance_rms",
+                                                           "fx_path", "dominant_frequency_hz",
+                                                           "amplitude_15hz") if k in r}}
+                 for i, (r, sn) in enumerate(zip(results, res.sn))],
+        **_analysis_keys(res, s["pred_init"]),
+        "verified": s.get("ver"),
+        "fx_path_spearman": spearman(s["y"], fx) if all(v is not None for v in fx) else None,
+        "agreement": s.get("agree"),
+        "confirmation": None if conf is None else {k: v for k, v in conf.items()
+                                                   if k != "spectra"},
+        "confirmation_reduction": None if conf is None else conf["reduction_15hz"],
+        "confirmation_band_reduction": None if conf is None else conf["reduction_band"],
+        "modes": s.get("modes"),
+        "mode_split_before": sb,
+        "mode_split_after": sa,
+        "mode_split": None if sa is None else bool(sa["split"] and not sb["split"]),
+        "kc": None if kcs is None else kcs["kc"],
+        "constrained_optimum": None if kcs is None else kcs["constrained"],
+        "paper_comparison": None,
+        "timings_s": s["timings"],
+    }
+    report["paper_comparison"] = paper_comparison(report)
+    report["_spectra"] = None if conf is None else conf["spectra"]
+    report["_vehicles"] = {"initial": s.get("v_init"), "optimum": s.get("v_opt"),
+                           "constrained": s.get("v_con")}
+    return report
+
+
+def _response_doc(response: str, stop_time: float) -> str:
+    if response == "transfer":
+        return ("expected 13-18 Hz band RMS of the steering-wheel rotational "
+                "acceleration [rad/s^2] at 120 km/h, ISO 8608 D, 40 g left "
+                "unbalance, from the LTI transfer functions (road PSD + "
+                "unbalance line)")
+    return ("13-18 Hz band RMS of the co-simulated steering-wheel rotational "
+            f"acceleration [rad/s^2], {stop_time:g} s, Welch 2 s")
+
+
+def _analysis_keys(res, pred_init: float) -> dict:
+    """The report keys of the ANOVA and the optimum, in the report's order."""
+    return {
         "level_means": {k: list(v) for k, v in res.level_means.items()},
         "anova": res.anova,
-        "significant": sig,
+        "significant": res.significant,
         "error_variance": res.error_variance,
         "error_dof": res.error_dof,
         "mean_sn_db": res.mean,
@@ -861,24 +967,5 @@ def run_study(vehicle=None, response="transfer", scheduler="serial", progress=Fa
         "predicted_sn_db": res.predicted,
         "confidence_interval_db": res.confidence_interval,
         "predicted_initial_sn_db": pred_init,
-        "predicted_gain_db": gain,
-        "verified": ver,
-        "fx_path_spearman": spearman(y, fx) if all(v is not None for v in fx) else None,
-        "agreement": agree,
-        "confirmation": None if conf is None else {k: v for k, v in conf.items()
-                                                   if k != "spectra"},
-        "confirmation_reduction": None if conf is None else conf["reduction_15hz"],
-        "confirmation_band_reduction": None if conf is None else conf["reduction_band"],
-        "modes": modes,
-        "mode_split_before": split_before,
-        "mode_split_after": split_after,
-        "mode_split": bool(split_after["split"] and not split_before["split"]),
-        "kc": kcs["kc"],
-        "constrained_optimum": kcs["constrained"],
-        "paper_comparison": None,
-        "timings_s": timings,
+        "predicted_gain_db": res.predicted - pred_init,
     }
-    report["paper_comparison"] = paper_comparison(report)
-    report["_spectra"] = None if conf is None else conf["spectra"]
-    report["_vehicles"] = {"initial": v_init, "optimum": v_opt, "constrained": v_con}
-    return report
