@@ -146,74 +146,117 @@ def _table(cases):
             for c in cases]
 
 
-def run(args):
-    import json
-
+def run(args) -> int:
+    """``shimmy runup``: check every setting, take the lock on ``--out``,
+    run the study and publish its files as one result set
+    (:class:`~orchestrator.cosim.resultset.ResultSet`: a study with a
+    failed case goes beside the previous complete set, never over it).
+    Returns the exit status."""
     from orchestrator.cosim.distributed import set_verbose
-    from orchestrator.cosim.files import atomic_write_text, jsonable
-    from orchestrator.report.contributions import contribution_table, contributions_png
-    from orchestrator.report.runup_plots import runup_pngs
-    from orchestrator.studies.runup import runup_study
+    from orchestrator.cosim.resultset import ResultSet, ResultSetError
 
     check_args(args)
     vehicle = load_vehicle_arg(args)
-    paths = fmu_paths_arg(args)
-    check_args(args, paths)
-    set_verbose(args.verbose)
+    try:
+        with ResultSet(args.out) as rs:
+            paths = fmu_paths_arg(args)
+            check_args(args, paths)
+            set_verbose(args.verbose)
+            return _study_and_publish(args, vehicle, paths, rs)
+    except ResultSetError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _study_and_publish(args, vehicle, paths, rs) -> int:
+    """Run the study, write its files into ``rs.dir``, publish them
+    (complete when every case finished) and report; the exit status."""
+    from orchestrator.studies.runup import runup_study
+
     scheduler = "serial" if args.serial else args.scheduler
     res = runup_study(paths, vehicle, args.masses, args.acceleration, args.step,
                       args.residual_g, args.softening, scheduler=scheduler,
                       progress=args.progress, workers=args.workers,
                       v_start_kmh=args.v_start, v_end_kmh=args.v_end, settle_s=args.settle)
+    complete = all(c["complete"] for c in res["cases"])
+    summary = _write_files(args, vehicle, res, rs, complete)
+    where = rs.publish(complete)
+    if args.json:
+        print_json(summary)
+    else:
+        _print_summary(summary)
+    if not complete:
+        rows = summary["cases"]
+        print("shimmy: run-up incomplete (finished cases written): " + "; ".join(
+            f"{r['unbalance_g']:g} g failed: {' '.join(str(r['failure']).split())}"
+            for r in rows if not r["complete"]) + f" (partial results in {where})",
+            file=sys.stderr)
+        return 1
+    return 0
+
+
+def _write_files(args, vehicle, res, rs, complete: bool) -> dict:
+    """The plots, tracking.json, report.html and summary.json of the study
+    written into ``rs.dir``; returns the summary, whose paths name the
+    published folder."""
+    import json
+
+    from orchestrator.cosim.files import atomic_write_text, jsonable
+    from orchestrator.report.contributions import contribution_table, contributions_png
+    from orchestrator.report.html import Section, html_document, write_html
+    from orchestrator.report.runup_plots import runup_pngs
+    from orchestrator.report.sections import runup_blocks
+
+    out = str(rs.dir)
     # plots and the HTML report of the cases that have a record; the
     # table and summary.json list every case, a failed one marked
     drawn = dict(res, cases=[c for c in res["cases"] if c.get("analysed", True)])
     pngs = {} if args.no_plots or not drawn["cases"] else runup_pngs(
-        drawn, args.out, os.path.basename(args.vehicle) if args.vehicle else "shipped vehicle")
+        drawn, out, os.path.basename(args.vehicle) if args.vehicle else "shipped vehicle")
+    summary = _summary(args, res, pngs)
+    files = {}  # written under rs.dir: named by their published path at the end
+    contrib = _peak_contributions(vehicle, summary["cases"])
+    if contrib is not None:
+        summary["modal_contributions"] = contribution_table(contrib)
+        if not args.no_plots:
+            files["contributions_png"] = contributions_png(
+                [contrib], os.path.join(out, "contributions.png"),
+                title="modal contributions at the run-up peak, left unbalance")
+    files["tracking_json"] = atomic_write_text(
+        os.path.join(out, "tracking.json"), json.dumps(jsonable(_tracking(res))) + "\n")
+    # The study's own self-contained report (tables, embedded plots).
+    files["report_html"] = write_html(
+        os.path.join(out, "report.html"),
+        html_document("shimmy-cosim run-up", [Section("Run-up", runup_blocks(drawn, pngs))],
+                      subtitle=summary["vehicle"]))
+    files["summary"] = os.path.join(out, "summary.json")
+    summary["files"].update(files)
+    summary["files"] = {k: rs.final_path(v, complete) for k, v in summary["files"].items()}
+    atomic_write_text(files["summary"],
+                      json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")
+    return summary
+
+
+def _summary(args, res: dict, pngs: dict) -> dict:
+    """summary.json without the files written after the plots: the table,
+    settings, linearity and the paper check."""
     rows = _table(res["cases"])
     paper = {"finding": "peak in 13-18 Hz between 100 and 120 km/h",
              "reproduced": all(r["peak_speed_kmh"] is not None
                                and 100.0 <= r["peak_speed_kmh"] <= 120.0
                                and 13.0 <= r["peak_frequency_hz"] <= 18.0
                                for r in rows if r["peak_amplitude"])}
-    summary = {"cases": rows, "settings": res["settings"], "linearity": res["linearity"],
-               "paper": paper, "files": dict(pngs),
-               "vehicle": args.vehicle or "shipped default"}
-    os.makedirs(args.out, exist_ok=True)
-    contrib = _peak_contributions(vehicle, rows)
-    if contrib is not None:
-        summary["modal_contributions"] = contribution_table(contrib)
-        if not args.no_plots:
-            summary["files"]["contributions_png"] = contributions_png(
-                [contrib], os.path.join(args.out, "contributions.png"),
-                title="modal contributions at the run-up peak, left unbalance")
-    tracking = {"cases": [{"unbalance_g": c["unbalance_g"],
-                           "speeds_kmh": c["tracking"]["speeds_kmh"],
-                           "amplitude_rad_s2": c["tracking"]["amplitude"],
-                           "x_amplitude_mm": c["tracking"].get("x_amplitude_mm")}
-                          for c in res["cases"]]}
-    summary["files"]["tracking_json"] = atomic_write_text(
-        os.path.join(args.out, "tracking.json"), json.dumps(jsonable(tracking)) + "\n")
-    # The study's own self-contained report (tables, embedded plots).
-    from orchestrator.report.html import Section, html_document, write_html
-    from orchestrator.report.sections import runup_blocks
-    summary["files"]["report_html"] = write_html(
-        os.path.join(args.out, "report.html"),
-        html_document("shimmy-cosim run-up", [Section("Run-up", runup_blocks(drawn, pngs))],
-                      subtitle=summary["vehicle"]))
-    summary["files"]["summary"] = os.path.join(args.out, "summary.json")
-    atomic_write_text(summary["files"]["summary"],
-                      json.dumps(jsonable(summary), indent=2, allow_nan=False) + "\n")
-    if args.json:
-        print_json(summary)
-    else:
-        _print_summary(summary)
-    if not all(r["complete"] for r in rows):
-        print("shimmy: run-up incomplete (finished cases written): " + "; ".join(
-            f"{r['unbalance_g']:g} g failed: {' '.join(str(r['failure']).split())}"
-            for r in rows if not r["complete"]), file=sys.stderr)
-        return 1
-    return 0
+    return {"cases": rows, "settings": res["settings"], "linearity": res["linearity"],
+            "paper": paper, "files": dict(pngs),
+            "vehicle": args.vehicle or "shipped default"}
+
+
+def _tracking(res: dict) -> dict:
+    """tracking.json: the first-order tracking of every case."""
+    return {"cases": [{"unbalance_g": c["unbalance_g"],
+                       "speeds_kmh": c["tracking"]["speeds_kmh"],
+                       "amplitude_rad_s2": c["tracking"]["amplitude"],
+                       "x_amplitude_mm": c["tracking"].get("x_amplitude_mm")}
+                      for c in res["cases"]]}
 
 
 def _peak_contributions(vehicle, rows):

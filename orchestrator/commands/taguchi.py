@@ -100,12 +100,29 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
-def run(args):
-    from orchestrator.cosim.distributed import scheduler_from_args, scheduler_session
-    from orchestrator.cosim.files import atomic_write_text, jsonable
-    from orchestrator.report.runup_plots import comparison_png
-    from orchestrator.report.taguchi_plots import effects_png
-    from orchestrator.studies.taguchi_study import run_study
+def run(args) -> int:
+    """``shimmy taguchi``: check every option, take the lock on ``--out``,
+    run the study and publish its files as one result set
+    (:class:`~orchestrator.cosim.resultset.ResultSet`: an incomplete study
+    goes beside the previous complete set, never over it).  Returns the
+    exit status."""
+    from orchestrator.cosim.resultset import ResultSet, ResultSetError
+
+    constraints = _check_args(args)
+    vehicle = load_vehicle_arg(args)
+    try:
+        with ResultSet(args.out, marker="taguchi.json") as rs:
+            if args.fmu_dir:
+                fmu_paths_arg(args, quiet=True)  # every FMU readable before the first run
+            return _study_and_publish(args, vehicle, constraints, rs)
+    except ResultSetError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _check_args(args):
+    """The options that need no work, before the lock: the constraints
+    (None: the default ones)."""
+    from orchestrator.cosim.distributed import scheduler_from_args
 
     if args.confirm_time < 2.0 and not args.no_confirm:
         raise CliError(f"--confirm-time {args.confirm_time:g}: allowed >= 2 s (two 2 s "
@@ -118,17 +135,22 @@ def run(args):
         raise CliError(f"--fmu-dir {args.fmu_dir}: no such folder")
     check_out_dir(args.out)
     scheduler_from_args(args)  # its option errors before any work
-    if args.fmu_dir:
-        fmu_paths_arg(args, quiet=True)  # every FMU readable before the first run
-    constraints = None
-    if args.constraints:
-        from orchestrator.studies.taguchi_kc import load_constraints
+    if not args.constraints:
+        return None
+    from orchestrator.studies.taguchi_kc import load_constraints
 
-        try:
-            constraints = load_constraints(args.constraints)
-        except TaguchiStudyError as exc:
-            raise CliError(f"--constraints {exc}") from None
-    vehicle = load_vehicle_arg(args)
+    try:
+        return load_constraints(args.constraints)
+    except TaguchiStudyError as exc:
+        raise CliError(f"--constraints {exc}") from None
+
+
+def _study_and_publish(args, vehicle, constraints, rs) -> int:
+    """Run the study, write its files into ``rs.dir`` and publish them
+    (incomplete: failed runs or a failed later stage); the exit status."""
+    from orchestrator.cosim.distributed import scheduler_session
+    from orchestrator.studies.taguchi_study import TaguchiStageFailed, run_study
+
     log = (lambda msg: print(f"shimmy: {msg}", file=sys.stderr)) if args.progress else None
     try:
         with scheduler_session(args) as scheduler:
@@ -141,30 +163,11 @@ def run(args):
                             agreement_time=args.agreement_time, log=log,
                             constraints=constraints)
     except TaguchiRunsFailed as exc:
-        return _write_partial(args, exc)
-    os.makedirs(args.out, exist_ok=True)
-    files = {}
-    if not args.no_plots:
-        files["effects_png"] = effects_png(rep, os.path.join(args.out, "taguchi_effects.png"))
-        if rep.get("_spectra") is not None:
-            sp = rep["_spectra"]
-            files["confirmation_png"] = comparison_png(
-                sp["before"], sp["after"], os.path.join(args.out, "confirmation.png"),
-                ("initial design", "Taguchi optimum"))
-    # The study's own self-contained report (tables, embedded plots).
-    from orchestrator.report.html import Section, html_document, write_html
-    from orchestrator.report.sections import taguchi_blocks
-    files["report_html"] = write_html(
-        os.path.join(args.out, "report.html"),
-        html_document("shimmy-cosim Taguchi L27",
-                      [Section("Taguchi L27", taguchi_blocks(rep, files.get("effects_png")))],
-                      subtitle=args.vehicle or "shipped default"))
-    public = {k: v for k, v in rep.items() if not k.startswith("_")}
-    files["json"] = os.path.join(args.out, "taguchi.json")
-    public["files"] = files
-    import json
-    atomic_write_text(files["json"], json.dumps(jsonable(public), indent=2, allow_nan=False)
-                      + "\n")
+        return _write_partial(args, exc, rs)
+    except TaguchiStageFailed as exc:
+        return _write_stage_failed(args, exc, rs)
+    public = _write_files(args, rep, rs, complete=True)
+    rs.publish(True)
     if args.json:
         print_json(public)
     else:
@@ -172,7 +175,56 @@ def run(args):
     return 0
 
 
-def _write_partial(args, exc: TaguchiRunsFailed) -> int:
+def _write_files(args, rep: dict, rs, complete: bool) -> dict:
+    """The plots, report.html (a complete study) and taguchi.json written
+    into ``rs.dir``; returns the public report, whose paths name the
+    published folder."""
+    import json
+
+    from orchestrator.cosim.files import atomic_write_text, jsonable
+    from orchestrator.report.html import Section, html_document, write_html
+    from orchestrator.report.runup_plots import comparison_png
+    from orchestrator.report.sections import taguchi_blocks
+    from orchestrator.report.taguchi_plots import effects_png
+
+    out = str(rs.dir)
+    files = {}
+    if not args.no_plots:
+        files["effects_png"] = effects_png(rep, os.path.join(out, "taguchi_effects.png"))
+        if rep.get("_spectra") is not None:
+            sp = rep["_spectra"]
+            files["confirmation_png"] = comparison_png(
+                sp["before"], sp["after"], os.path.join(out, "confirmation.png"),
+                ("initial design", "Taguchi optimum"))
+    if complete:
+        # The study's own self-contained report (tables, embedded plots).
+        files["report_html"] = write_html(
+            os.path.join(out, "report.html"),
+            html_document("shimmy-cosim Taguchi L27",
+                          [Section("Taguchi L27", taguchi_blocks(rep, files.get("effects_png")))],
+                          subtitle=args.vehicle or "shipped default"))
+    public = {k: v for k, v in rep.items() if not k.startswith("_")}
+    files["json"] = os.path.join(out, "taguchi.json")
+    public["files"] = {k: rs.final_path(v, complete) for k, v in files.items()}
+    atomic_write_text(files["json"], json.dumps(jsonable(public), indent=2, allow_nan=False)
+                      + "\n")
+    return public
+
+
+def _write_stage_failed(args, exc, rs) -> int:
+    """A stage after the 27 runs failed: the runs, ANOVA and optimum (and
+    the stages that finished) in taguchi.json, ``complete`` False and the
+    failed stage named; the cause on one stderr line; exit status 1."""
+    public = _write_files(args, exc.report, rs, complete=False)
+    where = rs.publish(False)
+    if args.json:
+        print_json(public)
+    print(f"shimmy: taguchi incomplete, {exc.stage} failed: {exc.cause} (the 27 runs, "
+          f"ANOVA and optimum written to {where})", file=sys.stderr)
+    return 1
+
+
+def _write_partial(args, exc: TaguchiRunsFailed, rs) -> int:
     """The finished runs of a study whose runs partly failed, in
     taguchi.json (``complete`` False, the failed runs with their cause);
     the cause on one stderr line; exit status 1."""
@@ -180,15 +232,15 @@ def _write_partial(args, exc: TaguchiRunsFailed) -> int:
 
     from orchestrator.cosim.files import atomic_write_text, jsonable
 
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "taguchi.json")
+    path = os.path.join(rs.dir, "taguchi.json")
     partial = dict(exc.partial, vehicle=args.vehicle or "shipped default",
-                   files={"json": path})
+                   files={"json": rs.final_path(path, False)})
     atomic_write_text(path, json.dumps(jsonable(partial), indent=2, allow_nan=False) + "\n")
+    rs.publish(False)
     if args.json:
         print_json(partial)
     print(f"shimmy: taguchi incomplete, {len(partial['runs'])} finished runs written to "
-          f"{path}: {' '.join(str(exc).split())}", file=sys.stderr)
+          f"{partial['files']['json']}: {' '.join(str(exc).split())}", file=sys.stderr)
     return 1
 
 
