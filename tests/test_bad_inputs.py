@@ -16,8 +16,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
-
 from bad_inputs import BAD_INPUTS
+
 from orchestrator import cli
 from orchestrator.commands import ShortArgumentParser
 

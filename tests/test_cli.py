@@ -273,8 +273,7 @@ def test_validate_refuses_an_archive_too_large_to_unpack(tmp_path, monkeypatch):
     anything is unpacked."""
     import zipfile
 
-    from orchestrator.commands import CliError
-    from orchestrator.commands import validate
+    from orchestrator.commands import CliError, validate
 
     path = tmp_path / "big.ssp"
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:

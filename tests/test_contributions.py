@@ -9,8 +9,12 @@ import control
 import numpy as np
 import pytest
 
-from orchestrator.analysis.contributions import (ContributionError, modal_contributions,
-                                                 modal_terms, unbalance_contributions)
+from orchestrator.analysis.contributions import (
+    ContributionError,
+    modal_contributions,
+    modal_terms,
+    unbalance_contributions,
+)
 from orchestrator.analysis.monolithic import label, linear_system
 from orchestrator.shimmy.system import case_parameters
 
@@ -69,8 +73,11 @@ def test_closed_form_two_modes():
 def test_unbalance_total_equals_the_runup_order_response():
     """Independent path: orchestrator.studies.runup.linear_order_response
     evaluates |H_z - j H_x| times the rotating force on its own system."""
-    from orchestrator.studies.runup import (ACCEL, effective_unbalance,
-                                            linear_order_response)
+    from orchestrator.studies.runup import (
+        ACCEL,
+        effective_unbalance,
+        linear_order_response,
+    )
 
     v = 107.7
     u = unbalance_contributions(speed_kmh=v)

@@ -21,8 +21,7 @@ from numpy.testing import assert_allclose
 
 from fmus.suspension.mcpherson import build_suspension, design_residual
 from fmus.suspension.modal import modal_analysis, reduce
-from fmus.suspension.multibody import (AxialSpring, Body, Model, PointLoad,
-                                       Translational)
+from fmus.suspension.multibody import AxialSpring, Body, Model, PointLoad, Translational
 from fmus.suspension.spmd import _Residual, configuration_error, solve_exact
 from fmus.suspension.vehicle import VehicleError
 

@@ -24,7 +24,6 @@ import struct
 import subprocess
 import sys
 import traceback
-from pathlib import Path
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 H = 1e-3  # [s] the valid step of the cases

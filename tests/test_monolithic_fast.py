@@ -16,7 +16,6 @@ from orchestrator.analysis.monolithic import (
     MonolithicError,
     exogenous_signals,
     foh_discretization,
-    label,
     linear_system,
     march,
     unlabel,

@@ -2,7 +2,6 @@
 equilibrium of Eq. 1-3, the linear Eq. 4 model, symmetry and the outputs."""
 
 import json
-import math
 import os
 
 import numpy as np

@@ -37,8 +37,15 @@ from numpy.testing import assert_allclose
 from scipy.optimize import brentq
 
 from fmus.suspension.mcpherson import build_suspension
-from fmus.suspension.multibody import (Body, Bushing, Model, MultibodyError, PointLoad,
-                                       Revolute, StrutMount)
+from fmus.suspension.multibody import (
+    Body,
+    Bushing,
+    Model,
+    MultibodyError,
+    PointLoad,
+    Revolute,
+    StrutMount,
+)
 from fmus.suspension.vehicle import VehicleError, default_vehicle
 
 L, B = 0.5, 0.3  # mount height above the hinge, hinge offset from the axis [m]

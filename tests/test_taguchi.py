@@ -6,7 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.analysis.taguchi import TaguchiError, analyze, is_orthogonal, l9, l27, sn_ratio
+from orchestrator.analysis.taguchi import (
+    TaguchiError,
+    analyze,
+    is_orthogonal,
+    l9,
+    l27,
+    sn_ratio,
+)
 
 
 def test_l27_shape_levels_and_orthogonality():
