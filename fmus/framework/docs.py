@@ -8,7 +8,6 @@ committed READMEs are up to date.
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from .build import FMUS_DIR, SPECS
 from .variables import markdown_table

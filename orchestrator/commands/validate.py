@@ -4,7 +4,6 @@ model descriptions without running it."""
 from __future__ import annotations
 
 import math
-import os
 import shutil
 import tempfile
 import zipfile

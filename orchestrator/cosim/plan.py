@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.cosim.model_description import ModelDescription, Variable
-from orchestrator.cosim.system import Component, Connection, System
+from orchestrator.cosim.system import Component, System
 
 __all__ = ["MasterError", "UnitPlan", "Plan", "build_plan", "binding_problems",
            "connection_problems", "unset_input_problems", "gauss_seidel_order",
