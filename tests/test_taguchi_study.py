@@ -185,3 +185,31 @@ def test_failed_runs_keep_the_finished_ones():
                                   "cause": "MasterError: tire_left failed at t = 0"}]
     msg = str(TaguchiRunsFailed(partial))
     assert msg == "1 of 27 Taguchi runs failed (run 5: MasterError: tire_left failed at t = 0)"
+
+
+def test_failed_stage_keeps_runs_anova_and_optimum(vehicle, study, monkeypatch):
+    """A failure in the agreement check (after the runs, K&C and modes)
+    raises TaguchiStageFailed whose report holds the same runs, ANOVA,
+    optimum and K&C as the complete study (the fixture, same inputs), the
+    stages not run as None, and the stage named with its one-line cause."""
+    from orchestrator.cosim.files import jsonable
+
+    def fail(*args, **kw):
+        raise ts.TaguchiStudyError("agreement engine\nunavailable")
+
+    monkeypatch.setattr(ts, "agreement", fail)
+    with pytest.raises(ts.TaguchiStageFailed) as info:
+        ts.run_study(vehicle, response="transfer", scheduler="serial", confirm=False,
+                     agreement_runs=(0,))
+    r = info.value.report
+    assert r["complete"] is False
+    assert r["failed_stage"] == {"stage": "agreement check",
+                                 "cause": "TaguchiStudyError: agreement engine unavailable"}
+    assert str(info.value) == "agreement check failed: TaguchiStudyError: agreement engine " \
+                              "unavailable"
+    for key in ("runs", "anova", "optimum_code", "predicted_gain_db", "verified", "kc",
+                "constrained_optimum", "modes", "mode_split"):
+        # compared as JSON text: NaN (the pooled factors' F) equals itself there
+        assert json.dumps(jsonable(r[key])) == json.dumps(jsonable(study[key])), key
+    assert r["agreement"] is None and r["confirmation"] is None
+    assert "agreement_s" not in r["timings_s"]

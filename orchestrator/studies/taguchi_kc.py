@@ -362,21 +362,46 @@ def kc_study(vehicle: dict, X: np.ndarray, sn: Sequence[float], res, pred_init: 
         ``{"kc": {...}, "constrained": {...}}``, JSON-able, and the
         constrained optimum's vehicle under ``"_vehicle"`` (None if none).
     """
+    cons = check_constraints(DEFAULT_CONSTRAINTS if constraints is None else constraints)
+    kc = _kc_of_runs(vehicle, X, res, cons)
+    out = _constrained_optimum(vehicle, X, sn, res, (pred_init, initial_sn_db), kc, cons,
+                               case, (n_confirm, max_confirm))
+    return {"kc": kc, "constrained": out}
+
+
+def _kc_of_runs(vehicle: dict, X: np.ndarray, res, cons: Mapping) -> dict:
+    """The ``kc`` part of :func:`kc_study`: the K&C of the initial design,
+    of every run and of the unconstrained optimum, checked against ``cons``."""
     from orchestrator.studies.taguchi_study import FACTORS, apply_levels
 
-    cons = check_constraints(DEFAULT_CONSTRAINTS if constraints is None else constraints)
     baseline = kc_values(vehicle)
     runs = [dict(run=i + 1, levels=X[i].tolist(),
                  **kc_check(kc_values(apply_levels(vehicle, X[i])), baseline, cons))
             for i in range(X.shape[0])]
     opt = [res.optimum[f.letter] for f in FACTORS]
     opt_kc = kc_check(kc_values(apply_levels(vehicle, opt)), baseline, cons)
-    kc = {"quantities": {k: {"unit": u, "doc": d} for k, (u, d) in KC_QUANTITIES.items()},
-          "method": "fmus.suspension.spmd: zero_load_compliance (toe), the same tangent "
-                    "for the wheel-centre x, linear_wheel_rate; left wheel, design start",
-          "constraints": {k: {"min_ratio": lo, "max_ratio": hi} for k, (lo, hi) in cons.items()},
-          "baseline": baseline, "runs": runs, "summary": _ratio_table(runs, cons),
-          "optimum": opt_kc, "anova": _kc_anova(X, runs)}
+    return {"quantities": {k: {"unit": u, "doc": d} for k, (u, d) in KC_QUANTITIES.items()},
+            "method": "fmus.suspension.spmd: zero_load_compliance (toe), the same tangent "
+                      "for the wheel-centre x, linear_wheel_rate; left wheel, design start",
+            "constraints": {k: {"min_ratio": lo, "max_ratio": hi}
+                            for k, (lo, hi) in cons.items()},
+            "baseline": baseline, "runs": runs, "summary": _ratio_table(runs, cons),
+            "optimum": opt_kc, "anova": _kc_anova(X, runs)}
+
+
+def _constrained_optimum(vehicle: dict, X: np.ndarray, sn: Sequence[float], res,
+                         initial: tuple, kc: dict, cons: Mapping, case: dict,
+                         rounds: tuple) -> dict:
+    """The ``constrained`` part of :func:`kc_study`: candidates predicted
+    feasible, confirmed by exact K&C in rounds until one is feasible, the
+    best one.  ``initial``: (pred_init, initial_sn_db) of :func:`kc_study`;
+    ``rounds``: (n_confirm, max_confirm)."""
+    from orchestrator.studies.taguchi_study import FACTORS, apply_levels
+
+    pred_init, initial_sn_db = initial
+    n_confirm, max_confirm = rounds
+
+    baseline, runs = kc["baseline"], kc["runs"]
     table = {k: [r["values"][k] for r in runs] for k in KC_QUANTITIES}
     cand, n_feas = constrained_candidates(X, sn, table, baseline, cons, max_confirm)
     confirmed = []
@@ -388,7 +413,7 @@ def kc_study(vehicle: dict, X: np.ndarray, sn: Sequence[float], res, pred_init: 
     out = {"predicted_feasible_combinations": n_feas, "combinations": 3 ** X.shape[1],
            "confirmed": confirmed, "found": bool(feas), "_vehicle": None}
     if not feas:
-        return {"kc": kc, "constrained": out}
+        return out
     best = min(feas, key=lambda c: c["response"])
     code = {f.letter: lv for f, lv in zip(FACTORS, best["levels"])}
     eta = additive_grid(X, sn)[tuple(lv - 1 for lv in best["levels"])]
@@ -402,4 +427,4 @@ def kc_study(vehicle: dict, X: np.ndarray, sn: Sequence[float], res, pred_init: 
         "kc": {k: best[k] for k in ("values", "ratio", "pass", "feasible")},
         "differs_from_unconstrained": code != dict(res.optimum),
         "_vehicle": apply_levels(vehicle, best["levels"])})
-    return {"kc": kc, "constrained": out}
+    return out

@@ -336,7 +336,8 @@ def _case(case):
     return c
 
 
-def spectral_response(vehicle=None, case=None, band=BAND_HZ, n_f=401, with_psd=False):
+def spectral_response(vehicle: dict | None = None, case: dict | None = None,
+                      band: tuple = BAND_HZ, n_f: int = 401, with_psd: bool = False) -> dict:
     """Transfer-path (frequency-domain) response of one design.
 
     Returns a dict: ``response`` (band RMS [rad/s^2]), ``road_rms``,
@@ -344,11 +345,8 @@ def spectral_response(vehicle=None, case=None, band=BAND_HZ, n_f=401, with_psd=F
     ``psd_15hz`` (road PSD at 15 Hz [(rad/s^2)^2/Hz]), ``max_real_eig``;
     with ``with_psd`` also ``f_hz`` and ``psd`` (road part).
     """
-    from fmus.road.road import class_psd, coherence_model
-    from fmus.tire import tire as tire_physics
     from orchestrator.analysis.monolithic import label, linear_system
     from orchestrator.analysis.transfer import frequency_response
-    from orchestrator.shimmy.parameters import component_parameters
     from orchestrator.shimmy.system import case_parameters
 
     vehicle = default_vehicle() if vehicle is None else vehicle
@@ -363,36 +361,11 @@ def spectral_response(vehicle=None, case=None, band=BAND_HZ, n_f=401, with_psd=F
                                 f"unstable at {c['speed_kmh']:g} km/h")
     inputs = list(sys.input_labels)
 
-    # Unbalance line: one-period DFT of the Tire FMU's exogenous signals.
-    tires = {}
-    for side in ("left", "right"):
-        p = component_parameters("Tire", vehicle, cp[f"tire_{side}"])
-        p["side"] = side
-        tires[side] = p
-    r_e = float(tires["left"]["tire.rolling_radius_m"]) if "tire.rolling_radius_m" in \
-        tires["left"] else float(vehicle["tire"]["rolling_radius_m"])
-    fw = V / (2 * math.pi * r_e)
-    N = 64
-    tt = np.arange(N) / (N * fw)
-    U = {}
-    for side, p in tires.items():
-        ex = tire_physics.unbalance_excitation(p, tt, V)
-        for name in tire_physics.EXOGENOUS:
-            U[f"tire_{side}.{name}"] = 2.0 / N * np.sum(ex[name] * np.exp(-2j * math.pi * fw * tt))
-
+    fw, U = _unbalance_line(vehicle, cp, V)
     f = np.linspace(band[0], band[1], n_f)
     H = frequency_response(sys, np.concatenate([f, [fw]]))[0]  # (inputs, f)
     col = {n: i for i, n in enumerate(inputs)}
-    jw = 2j * math.pi * f
-    Hs = {s: H[col[label(f"road.z_{s}")], :-1] + jw * H[col[label(f"road.zdot_{s}")], :-1]
-          for s in ("left", "right")}
-    rp = component_parameters("Road", vehicle, cp["road"])
-    n = f / V
-    Gd = class_psd(rp["road_class"], n) / V
-    g = coherence_model(n, rp["track_width"]) if rp["coherence"] == "coherent" \
-        else np.zeros_like(n)
-    S = Gd * (np.abs(Hs["left"]) ** 2 + np.abs(Hs["right"]) ** 2
-              + 2 * g * np.real(Hs["left"] * np.conj(Hs["right"])))
+    S = _road_psd(H, col, f, V, vehicle, cp)
     road_ms = float(np.trapezoid(S, f)) if hasattr(np, "trapezoid") else float(np.trapz(S, f))
     Y = sum(H[col[label(k)], -1] * u for k, u in U.items() if label(k) in col)
     unb_ms = 0.5 * abs(Y) ** 2 if band[0] <= fw <= band[1] else 0.0
@@ -409,6 +382,51 @@ def spectral_response(vehicle=None, case=None, band=BAND_HZ, n_f=401, with_psd=F
     if with_psd:
         out["f_hz"], out["psd"] = f, S
     return out
+
+
+def _unbalance_line(vehicle: dict, cp: dict, V: float) -> tuple:
+    """``(wheel-order frequency [Hz], {input label: complex amplitude})``:
+    the one-period DFT of the Tire FMU's exogenous unbalance signals at
+    speed ``V`` [m/s]."""
+    from fmus.tire import tire as tire_physics
+    from orchestrator.shimmy.parameters import component_parameters
+
+    tires = {}
+    for side in ("left", "right"):
+        p = component_parameters("Tire", vehicle, cp[f"tire_{side}"])
+        p["side"] = side
+        tires[side] = p
+    r_e = float(tires["left"]["tire.rolling_radius_m"]) if "tire.rolling_radius_m" in \
+        tires["left"] else float(vehicle["tire"]["rolling_radius_m"])
+    fw = V / (2 * math.pi * r_e)
+    N = 64
+    tt = np.arange(N) / (N * fw)
+    U = {}
+    for side, p in tires.items():
+        ex = tire_physics.unbalance_excitation(p, tt, V)
+        for name in tire_physics.EXOGENOUS:
+            U[f"tire_{side}.{name}"] = 2.0 / N * np.sum(ex[name] * np.exp(-2j * math.pi * fw * tt))
+    return fw, U
+
+
+def _road_psd(H: np.ndarray, col: dict, f: np.ndarray, V: float, vehicle: dict,
+              cp: dict) -> np.ndarray:
+    """Road part of the response PSD [(rad/s^2)^2/Hz] at ``f`` [Hz]: both
+    tracks' height and height-rate paths with the road's coherence."""
+    from fmus.road.road import class_psd, coherence_model
+    from orchestrator.analysis.monolithic import label
+    from orchestrator.shimmy.parameters import component_parameters
+
+    jw = 2j * math.pi * f
+    Hs = {s: H[col[label(f"road.z_{s}")], :-1] + jw * H[col[label(f"road.zdot_{s}")], :-1]
+          for s in ("left", "right")}
+    rp = component_parameters("Road", vehicle, cp["road"])
+    n = f / V
+    Gd = class_psd(rp["road_class"], n) / V
+    g = coherence_model(n, rp["track_width"]) if rp["coherence"] == "coherent" \
+        else np.zeros_like(n)
+    return Gd * (np.abs(Hs["left"]) ** 2 + np.abs(Hs["right"]) ** 2
+                 + 2 * g * np.real(Hs["left"] * np.conj(Hs["right"])))
 
 
 def _fmu_paths(fmu_dir=None):
@@ -755,11 +773,12 @@ class TaguchiStageFailed(RuntimeError):
 
 
 # -------------------------------------------------------------------- study
-def run_study(vehicle=None, response="transfer", scheduler="serial", progress=False,
-              case=None, stop_time=10.0, step=DEFAULT_STEP, fmu_dir=None, confirm=True,
-              confirm_time=51.2, settle_time=1.0, agreement_runs=(0, 13, 26),
-              agreement_engine="monolithic", agreement_time=10.0, log=None,
-              constraints=None) -> dict:
+def run_study(vehicle: dict | None = None, response: str = "transfer", scheduler="serial",
+              progress: bool = False, case: dict | None = None, stop_time: float = 10.0,
+              step: float = DEFAULT_STEP, fmu_dir: str | None = None, confirm: bool = True,
+              confirm_time: float = 51.2, settle_time: float = 1.0,
+              agreement_runs: tuple = (0, 13, 26), agreement_engine: str = "monolithic",
+              agreement_time: float = 10.0, log=None, constraints: dict | None = None) -> dict:
     """The whole study: 27 runs, analysis, verification, modes, confirmation,
     K&C of every run and the K&C-constrained optimum
     (:mod:`orchestrator.studies.taguchi_kc`; ``constraints``: name ->
