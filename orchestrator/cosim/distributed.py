@@ -278,8 +278,8 @@ def _connect(address, timeout=None):
 
 
 # ------------------------------------------------------------------- main
-def run_tasks(func, args_list, scheduler=None, workers=None, progress=True, retries=2,
-              label="tasks"):
+def run_tasks(func, args_list, scheduler=None, workers: int | None = None,
+              progress: bool = True, retries: int = 2, label: str = "tasks") -> list:
     """``[func(*args) for args in args_list]``, computed as independent tasks.
 
     Parameters
@@ -318,41 +318,51 @@ def run_tasks(func, args_list, scheduler=None, workers=None, progress=True, retr
         The scheduler cannot be reached or the options are invalid.
     """
     tasks = [_as_args(a) for a in args_list]
+    retries = _check_retries(retries)
+    if not tasks:
+        return []
+    bar = _Progress(len(tasks), label, progress)
+    try:
+        results, failures = _dispatch(func, tasks, scheduler, workers, retries, bar)
+    finally:
+        bar.close()
+    if failures:
+        raise TaskError(label, sorted(failures, key=lambda f: f.index), results)
+    return results
+
+
+def _check_retries(retries) -> int:
     try:
         retries = int(retries)
     except (TypeError, ValueError):
         raise DistributedError(f"retries = {retries!r}: allowed an integer >= 0") from None
     if retries < 0:
         raise DistributedError(f"retries = {retries!r}: allowed an integer >= 0")
-    if not tasks:
-        return []
-    bar = _Progress(len(tasks), label, progress)
-    try:
-        if isinstance(scheduler, str) and scheduler.strip().lower() == SERIAL:
-            results, failures = _run_serial(func, tasks, retries, bar)
-        elif scheduler is None:
-            client = local_client(workers, allowed_failures=retries)
-            try:
-                results, failures = _run_client(client, func, tasks, retries, bar)
-            finally:
-                close_local(client)
-        elif isinstance(scheduler, str):
-            client = _connect(scheduler.strip())
-            try:
-                results, failures = _run_client(client, func, tasks, retries, bar)
-            finally:
-                client.close()
-        elif hasattr(scheduler, "submit") and hasattr(scheduler, "gather"):
-            results, failures = _run_client(scheduler, func, tasks, retries, bar)
-        else:
-            raise DistributedError(f"scheduler = {scheduler!r}: allowed None (local cluster), "
-                                   "'serial', an address 'tcp://host:port' or a "
-                                   "distributed.Client")
-    finally:
-        bar.close()
-    if failures:
-        raise TaskError(label, sorted(failures, key=lambda f: f.index), results)
-    return results
+    return retries
+
+
+def _dispatch(func, tasks, scheduler, workers, retries, bar):
+    """``(results, failures)`` of the tasks on the scheduler of
+    :func:`run_tasks`; a client this call opens is closed at the end."""
+    if isinstance(scheduler, str) and scheduler.strip().lower() == SERIAL:
+        return _run_serial(func, tasks, retries, bar)
+    if scheduler is None:
+        client = local_client(workers, allowed_failures=retries)
+        try:
+            return _run_client(client, func, tasks, retries, bar)
+        finally:
+            close_local(client)
+    if isinstance(scheduler, str):
+        client = _connect(scheduler.strip())
+        try:
+            return _run_client(client, func, tasks, retries, bar)
+        finally:
+            client.close()
+    if hasattr(scheduler, "submit") and hasattr(scheduler, "gather"):
+        return _run_client(scheduler, func, tasks, retries, bar)
+    raise DistributedError(f"scheduler = {scheduler!r}: allowed None (local cluster), "
+                           "'serial', an address 'tcp://host:port' or a "
+                           "distributed.Client")
 
 
 def close_local(client) -> None:
