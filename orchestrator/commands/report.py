@@ -177,10 +177,13 @@ def build_report(vehicle, source, png_dir, quick=False, skip=(), scheduler=None,
     return sections, records
 
 
-def run(args):
+def run(args) -> int:
+    """``shimmy report``: run the sections, write report.html and print
+    the section table; exit status 1 when a required section failed (with
+    ``--strict``: any section not ok)."""
     import tempfile
 
-    from orchestrator.report.html import Note, Section, Table, html_document, write_html
+    from orchestrator.report.html import write_html
 
     vehicle = load_vehicle_arg(args)
     source = args.vehicle or "shipped default"
@@ -191,36 +194,8 @@ def run(args):
             sections, records = build_report(
                 vehicle, source, png_dir, quick=args.quick, skip=set(args.skip),
                 scheduler=sched, progress=getattr(args, "progress", True))
-            total = time.perf_counter() - t0
-            try:
-                from importlib.metadata import version
-                ver = version("shimmy-cosim")
-            except Exception:  # noqa: BLE001
-                ver = "unknown"
-            meta = [("vehicle", vehicle["vehicle"]["name"]), ("data set", source),
-                    ("settings", "QUICK (coarse, for a first look)" if args.quick
-                     else "full"),
-                    ("study tasks", sched.describe()),
-                    ("shimmy-cosim", ver), ("compute time", f"{total:.1f} s")]
-            intro = []
-            if args.quick:
-                intro.append(Note("Generated with --quick: coarse settings (fewer "
-                                  "increments, frequencies and speeds; a fast run-up sweep; "
-                                  "no Taguchi confirmation). Not for engineering "
-                                  "conclusions.", "warning"))
-            summary = Table(["section", "status", "required", "time [s]", "note"],
-                            [[r["title"], {"ok": "ok", "unavailable": "not available",
-                                           "failed": "FAILED"}[r["status"]],
-                              "yes" if r["required"] else "no", r["seconds"], r["reason"]]
-                             for r in records],
-                            formats=[None, None, None, ".1f", None],
-                            flags=[r["status"] == "failed" for r in records])
-            doc = html_document(
-                f"Steering shimmy report: {vehicle['vehicle']['name']}",
-                [Section("Summary", intro + [summary])] + sections,
-                subtitle="McPherson front suspension, FMI 2.0 co-simulation kit "
-                         "shimmy-cosim",
-                meta=meta)
+            doc = _document(vehicle, source, args.quick, sched, sections, records,
+                            time.perf_counter() - t0)
             path = write_html(os.path.join(args.out, FILENAME), doc)
     finally:
         sched.close()
@@ -241,3 +216,38 @@ def run(args):
     if failed_required:
         _say("required section(s) failed: " + ", ".join(r["title"] for r in failed_required))
     return status
+
+
+def _document(vehicle: dict, source: str, quick: bool, sched: _Scheduler, sections: list,
+              records: list, total: float) -> str:
+    """The HTML document: the summary table of the sections (``records``),
+    then the sections; ``total`` the compute time [s]."""
+    from orchestrator.report.html import Note, Section, Table, html_document
+
+    try:
+        from importlib.metadata import version
+        ver = version("shimmy-cosim")
+    except Exception:  # noqa: BLE001
+        ver = "unknown"
+    meta = [("vehicle", vehicle["vehicle"]["name"]), ("data set", source),
+            ("settings", "QUICK (coarse, for a first look)" if quick else "full"),
+            ("study tasks", sched.describe()),
+            ("shimmy-cosim", ver), ("compute time", f"{total:.1f} s")]
+    intro = []
+    if quick:
+        intro.append(Note("Generated with --quick: coarse settings (fewer "
+                          "increments, frequencies and speeds; a fast run-up sweep; "
+                          "no Taguchi confirmation). Not for engineering "
+                          "conclusions.", "warning"))
+    summary = Table(["section", "status", "required", "time [s]", "note"],
+                    [[r["title"], {"ok": "ok", "unavailable": "not available",
+                                   "failed": "FAILED"}[r["status"]],
+                      "yes" if r["required"] else "no", r["seconds"], r["reason"]]
+                     for r in records],
+                    formats=[None, None, None, ".1f", None],
+                    flags=[r["status"] == "failed" for r in records])
+    return html_document(
+        f"Steering shimmy report: {vehicle['vehicle']['name']}",
+        [Section("Summary", intro + [summary])] + sections,
+        subtitle="McPherson front suspension, FMI 2.0 co-simulation kit shimmy-cosim",
+        meta=meta)
