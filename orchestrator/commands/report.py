@@ -10,6 +10,7 @@ import sys
 import textwrap
 import time
 import traceback
+from collections.abc import Callable, Collection
 
 from orchestrator.commands import (
     COMMAND_HELP,
@@ -44,7 +45,7 @@ def _errors():
 ERRORS = _errors()
 
 
-def register(subparsers):
+def register(subparsers: argparse._SubParsersAction) -> None:
     from orchestrator.cosim.distributed import add_scheduler_options
 
     p = subparsers.add_parser(
@@ -126,8 +127,9 @@ def _say(msg):
     print(f"shimmy report: {msg}", file=sys.stderr, flush=True)
 
 
-def build_report(vehicle, source, png_dir, quick=False, skip=(), scheduler=None,
-                 progress=True, log=_say):
+def build_report(vehicle: dict, source: str, png_dir: str, quick: bool = False,
+                 skip: Collection[str] = (), scheduler: _Scheduler | None = None,
+                 progress: bool = True, log: Callable[[str], None] = _say) -> tuple:
     """Run the sections; returns ``(sections, records)`` where records are
     dicts ``key, title, required, status, reason, seconds``."""
     from orchestrator.report import sections as rs
@@ -177,7 +179,7 @@ def build_report(vehicle, source, png_dir, quick=False, skip=(), scheduler=None,
     return sections, records
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """``shimmy report``: run the sections, write report.html and print
     the section table; exit status 1 when a required section failed (with
     ``--strict``: any section not ok)."""

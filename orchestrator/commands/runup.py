@@ -53,7 +53,7 @@ def _masses(text):
     return vals
 
 
-def register(subparsers):
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "runup", help=COMMAND_HELP["runup"],
         description="The seed paper's chassis-dynamometer experiment: flat road (rollers), "
@@ -111,7 +111,7 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
-def check_args(args, paths=None):
+def check_args(args: argparse.Namespace, paths: dict | None = None) -> None:
     """Every setting of the study, before its first task: the ramp's steps
     and records, and (with ``paths``, model -> FMU) each mass with the
     residual against the Tire FMU's own unbalance range."""
@@ -146,7 +146,7 @@ def _table(cases):
             for c in cases]
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """``shimmy runup``: check every setting, take the lock on ``--out``,
     run the study and publish its files as one result set
     (:class:`~orchestrator.cosim.resultset.ResultSet`: a study with a

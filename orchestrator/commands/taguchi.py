@@ -4,6 +4,7 @@ interval, co-simulated confirmation at 120 km/h, modes and mode split."""
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 
@@ -44,7 +45,7 @@ def _scheduler_options(p):
 MAX_TIME_S = 3600.0
 
 
-def register(subparsers):
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "taguchi", help=COMMAND_HELP["taguchi"],
         description="Taguchi L27(3^13) study of the steering-wheel vibration in 13-18 Hz "
@@ -100,7 +101,7 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """``shimmy taguchi``: check every option, take the lock on ``--out``,
     run the study and publish its files as one result set
     (:class:`~orchestrator.cosim.resultset.ResultSet`: an incomplete study

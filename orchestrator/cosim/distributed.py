@@ -62,7 +62,12 @@ import os
 import sys
 import time
 import traceback as _traceback
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # for the annotation: dask.distributed is imported where a cluster is used
+    from distributed import Client
 
 __all__ = ["DistributedError", "TaskError", "TaskFailure", "run_tasks", "summarize_args",
            "add_scheduler_options", "scheduler_from_args", "scheduler_session",
@@ -278,8 +283,9 @@ def _connect(address, timeout=None):
 
 
 # ------------------------------------------------------------------- main
-def run_tasks(func, args_list, scheduler=None, workers: int | None = None,
-              progress: bool = True, retries: int = 2, label: str = "tasks") -> list:
+def run_tasks(func: Callable, args_list: Iterable, scheduler: str | Client | None = None,
+              workers: int | None = None, progress: bool = True, retries: int = 2,
+              label: str = "tasks") -> list:
     """``[func(*args) for args in args_list]``, computed as independent tasks.
 
     Parameters

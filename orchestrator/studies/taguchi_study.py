@@ -126,6 +126,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Callable
 from types import SimpleNamespace
 
 import numpy as np
@@ -778,7 +779,8 @@ def run_study(vehicle: dict | None = None, response: str = "transfer", scheduler
               step: float = DEFAULT_STEP, fmu_dir: str | None = None, confirm: bool = True,
               confirm_time: float = 51.2, settle_time: float = 1.0,
               agreement_runs: tuple = (0, 13, 26), agreement_engine: str = "monolithic",
-              agreement_time: float = 10.0, log=None, constraints: dict | None = None) -> dict:
+              agreement_time: float = 10.0, log: Callable[[str], None] | None = None,
+              constraints: dict | None = None) -> dict:
     """The whole study: 27 runs, analysis, verification, modes, confirmation,
     K&C of every run and the K&C-constrained optimum
     (:mod:`orchestrator.studies.taguchi_kc`; ``constraints``: name ->
