@@ -53,12 +53,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "wheel longitudinal path at 3 levels (level 2 = the data set), "
                     "smaller-the-better S/N, ANOVA pooling the smallest SS until the error "
                     "has degrees of freedom and then every factor with F < 4, optimum with "
-                    "its 95 %% confidence interval and predicted gain over the initial "
+                    "its 95 % confidence interval and predicted gain over the initial "
                     "design; the optimum and the initial design co-simulated at 120 km/h "
                     "(ISO 8608 D, 40 g) for the measured 15 Hz and band reduction; standing "
                     "modes before/after (MAC) and the split of the wheel-longitudinal pair "
-                    "into left/right local modes under a 1 %% left-corner asymmetry. "
-                    "Writes taguchi.json and taguchi_effects.png into --out.")
+                    "into left/right local modes under a 1 % left-corner asymmetry. "
+                    "Writes taguchi.json, taguchi_effects.png, confirmation.png and "
+                    "report.html into --out, published as one set. Exit status: 0 "
+                    "complete, 1 runs or a later stage failed (what finished written, "
+                    "marked incomplete, into --out.incomplete-<time>-<pid> beside the "
+                    "previous complete set), 2 a bad option.")
     add_vehicle_option(p)
     p.add_argument("--response", choices=("transfer", "cosim"), default="transfer",
                    help="transfer: expected band RMS from the LTI transfer functions (road "
