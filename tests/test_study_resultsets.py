@@ -1,7 +1,7 @@
-"""``shimmy runup`` and ``shimmy taguchi`` publish their files as one result
-set (orchestrator.cosim.resultset): a second study into a folder whose lock
-is held is refused before any work, and a study with a failed case or stage
-goes beside the previous complete set, never over it.
+"""``shimmy runup``, ``shimmy taguchi`` and ``shimmy report`` publish their
+files as one result set (orchestrator.cosim.resultset): a second study into
+a folder whose lock is held is refused before any work, and a study with a
+failed case or stage goes beside the previous complete set, never over it.
 
 The failures are provoked in a child process that replaces one task or
 stage function with one that raises, then runs the command line: the real
@@ -69,13 +69,15 @@ def _incomplete(out):
 
 
 @pytest.mark.parametrize("command, marker, extra", [
-    ("runup", "summary.json", RUNUP), ("taguchi", "taguchi.json", TAGUCHI)])
+    ("runup", "summary.json", RUNUP), ("taguchi", "taguchi.json", TAGUCHI),
+    ("report", "report.html", ("--quick", "--serial", "--no-progress"))])
 def test_second_study_refused_while_the_lock_is_held(command, marker, extra, fmu_dir,
                                                      tmp_path):
     out = tmp_path / "out"
     _old_set(out, marker)
     with ResultSet(out, marker=marker):
-        p = _shimmy(command, *extra, "--fmu-dir", str(fmu_dir), "--out", str(out))
+        fmus = () if command == "report" else ("--fmu-dir", str(fmu_dir))
+        p = _shimmy(command, *extra, *fmus, "--out", str(out))
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "another run is writing into this folder" in lines[0], p.stderr

@@ -14,6 +14,7 @@ from collections.abc import Callable, Collection
 
 from orchestrator.commands import (
     COMMAND_HELP,
+    CliError,
     add_json_option,
     add_vehicle_option,
     load_vehicle_arg,
@@ -183,22 +184,18 @@ def run(args: argparse.Namespace) -> int:
     """``shimmy report``: run the sections, write report.html and print
     the section table; exit status 1 when a required section failed (with
     ``--strict``: any section not ok)."""
-    import tempfile
-
-    from orchestrator.report.html import write_html
+    from orchestrator.cosim.resultset import ResultSet, ResultSetError
 
     vehicle = load_vehicle_arg(args)
-    source = args.vehicle or "shipped default"
     sched = _Scheduler(args)  # bad --scheduler/--workers: a user error, before any work
-    t0 = time.perf_counter()
     try:
-        with tempfile.TemporaryDirectory(prefix="shimmy-report-") as png_dir:
-            sections, records = build_report(
-                vehicle, source, png_dir, quick=args.quick, skip=set(args.skip),
-                scheduler=sched, progress=getattr(args, "progress", True))
-            doc = _document(vehicle, source, args.quick, sched, sections, records,
-                            time.perf_counter() - t0)
-            path = write_html(os.path.join(args.out, FILENAME), doc)
+        # The lock on --out before any work; the report is always published
+        # as the complete set: a failed section is a note in the document.
+        with ResultSet(args.out, marker=FILENAME) as rs:
+            path, records = _write_report(args, vehicle, sched, rs)
+            rs.publish(True)
+    except ResultSetError as exc:
+        raise CliError(str(exc)) from None
     finally:
         sched.close()
 
@@ -218,6 +215,25 @@ def run(args: argparse.Namespace) -> int:
     if failed_required:
         _say("required section(s) failed: " + ", ".join(r["title"] for r in failed_required))
     return status
+
+
+def _write_report(args: argparse.Namespace, vehicle: dict, sched: _Scheduler, rs) -> tuple:
+    """Run the sections and write report.html into ``rs.dir``:
+    ``(its published path, the section records)``."""
+    import tempfile
+
+    from orchestrator.report.html import write_html
+
+    source = args.vehicle or "shipped default"
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="shimmy-report-") as png_dir:
+        sections, records = build_report(
+            vehicle, source, png_dir, quick=args.quick, skip=set(args.skip),
+            scheduler=sched, progress=getattr(args, "progress", True))
+        doc = _document(vehicle, source, args.quick, sched, sections, records,
+                        time.perf_counter() - t0)
+        path = write_html(os.path.join(rs.dir, FILENAME), doc)
+    return rs.final_path(path), records
 
 
 def _document(vehicle: dict, source: str, quick: bool, sched: _Scheduler, sections: list,
