@@ -64,7 +64,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     f"spectrum with a {NFFT}-point FFT ({FS_OUT / NFFT:.4f} Hz), "
                     "speed-frequency contour with the wheel order (Figure 4), first-order "
                     "tracking per mass (Figure 5) and a table of peak speed, frequency and "
-                    "amplitude. Exit status: 0 complete, 1 a run failed, 2 a bad option.")
+                    "amplitude. Exit status: 0 complete, 1 a run failed (the finished cases "
+                    "written, into --out.incomplete-<time>-<pid> beside the previous "
+                    "complete set), 2 a bad option.")
     add_vehicle_option(p)
     p.add_argument("--masses", type=_masses, default=list(DEFAULT_MASSES_G),
                    help="added unbalance masses [g], comma-separated (default 0,20,40,60,80); "
