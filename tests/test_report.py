@@ -158,3 +158,26 @@ def test_html_document_blocks(tmp_path):
     path = write_html(tmp_path / "sub" / "r.html", doc)
     assert open(path, encoding="utf-8").read() == doc
     assert os.listdir(tmp_path / "sub") == ["r.html"]  # no temporary file left
+
+
+def test_modes_section_refuses_impossible_modes(tmp_path):
+    """The report's modes section applies the passive-system check of
+    `shimmy modes`: a data set with inertias of 1e-12 kg m^2 (allowed by
+    the schema, numerically singular) gives a ModesError naming the mode,
+    not a table with negative damping ratios."""
+    import re
+    from pathlib import Path
+
+    from fmus.suspension.vehicle import load_vehicle
+    from orchestrator.analysis.modes import ModesError
+    from orchestrator.report.sections import modes_section
+
+    root = Path(__file__).resolve().parents[1]
+    shipped = (root / "fmus" / "suspension" / "default_vehicle.toml").read_text()
+    tiny, n = re.subn(r"^inertia_kgm2 = \[[^\]]*\]", "inertia_kgm2 = [1e-12, 1e-12, 1e-12]",
+                      shipped, flags=re.M)
+    assert n > 0
+    path = tmp_path / "tiny.toml"
+    path.write_text(tiny)
+    with pytest.raises(ModesError, match=r"mode \d+ .*damping|non-finite"):
+        modes_section(load_vehicle(str(path)), tmp_path / "png", quick=True)

@@ -181,11 +181,12 @@ def kc_blocks(result: dict, pngs: Sequence[str] = (),
 # ------------------------------------------------------------------- modes
 def modes_section(vehicle: dict, png_dir: str | os.PathLike, quick: bool = False,
                   condition: str = "standing") -> Section:
-    from orchestrator.analysis.modes import compute
+    from orchestrator.analysis.modes import check_passive, compute
     from orchestrator.report.plots import mode_shape_png
 
     s = QUICK if quick else FULL
     sus, res = compute(vehicle, condition)
+    check_passive(res.modes)  # never a table of impossible modes
     rows = [[i, m.frequency_hz, m.damping_ratio, m.label.replace("_", " "),
              m.phase.replace("_", " ")] for i, m in enumerate(res.modes, start=1)]
     blocks = [Paragraph(f"Modal analysis of the {sus.model.n}-coordinate McPherson model by "
