@@ -76,3 +76,27 @@ class Session:
         self.fmu.freeInstance()
         if self._own_dir:
             shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def shipped_gear(**fields):
+    """GearParameters of the shipped vehicle (the Suspension FMU's
+    parameter start values, from the data set), fields overridden by name."""
+    from fmus.suspension.interface import GEAR_FIELDS, VARIABLES
+    from fmus.suspension.steering_gear import GearParameters
+
+    start = {v.name: v.start for v in VARIABLES}
+    return GearParameters(**({f: start[n] for n, f in GEAR_FIELDS.items()} | fields))
+
+
+def shipped_steering(**fields):
+    """Whole-column SteeringParameters of the shipped vehicle: the Steering
+    FMU's and the Suspension's (gear) parameter start values, from the
+    data set, hands-off; fields overridden by name."""
+    import dataclasses
+
+    from fmus.steering.interface import PARAMETER_FIELDS, VARIABLES
+    from fmus.steering.steering import SteeringParameters
+
+    start = {v.name: v.start for v in VARIABLES}
+    upper = {f: start[n] for n, f in PARAMETER_FIELDS.items()}
+    return SteeringParameters(**(dataclasses.asdict(shipped_gear()) | upper | fields))

@@ -3,6 +3,7 @@ the modal eigenvalues, rack equilibrium, and its feedthrough structure."""
 
 import numpy as np
 import pytest
+from fmu_helpers import shipped_gear
 
 from fmus.suspension.mcpherson import build_suspension
 from fmus.suspension.modal import modal_analysis
@@ -124,10 +125,13 @@ def test_rack_equilibrium_through_the_steering_gear():
     output of the coupled states, no longer an input) balances the tie-rod
     tensions along y, F_rack + T_L u_L,y + T_R u_R,y = 0, and equals g T
     (the column at rest carries the torque to the pinion)."""
-    from fmus.suspension.steering_gear import GearParameters, gear_ratio, with_steering_gear
+    from fmus.suspension.steering_gear import (
+        gear_ratio,
+        with_steering_gear,
+    )
 
     sus = build_suspension(condition="standing")
-    ss = with_steering_gear(state_space_matrices(sus), GearParameters())
+    ss = with_steering_gear(state_space_matrices(sus), shipped_gear())
     u = np.zeros(len(ss.inputs))
     u[ss.inputs.index("column_torque")] = 0.5
     y = dict(zip(ss.outputs, _dc_gain(ss, u)))
@@ -135,5 +139,5 @@ def test_rack_equilibrium_through_the_steering_gear():
     f = y["F_rack"]
     # |g T| = 57 N here; round-off of the coupled solve (condition ~4e7) and
     # of the balance: 1e-6 N, as in the balance above.
-    assert f == pytest.approx(gear_ratio(GearParameters()) * 0.5, rel=1e-9)
+    assert f == pytest.approx(gear_ratio(shipped_gear()) * 0.5, rel=1e-9)
     assert abs(f + y["tie_rod_force_left"] * uy[0] + y["tie_rod_force_right"] * uy[1]) < 1e-6

@@ -17,7 +17,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2Error
 from fmpy.validation import validate_fmu
-from fmu_helpers import Session
+from fmu_helpers import Session, shipped_steering
 
 from fmus.steering.fmu import Steering
 from fmus.steering.interface import PARAMETER_FIELDS, VARIABLES
@@ -26,7 +26,6 @@ from fmus.steering.steering import (
     OUTPUTS,
     SteeringIntegrator,
     SteeringParameterError,
-    SteeringParameters,
     foh_error_bound,
     frequency_response,
     gear_ratio,
@@ -48,7 +47,7 @@ def _params(fmu_values=None):
     """SteeringParameters from FMU parameter values (defaults elsewhere)."""
     v = {x.name: x.start for x in VARIABLES if x.causality == "parameter"}
     v.update(fmu_values or {})
-    return SteeringParameters(**{f: v[n] for n, f in PARAMETER_FIELDS.items()})
+    return shipped_steering(**{f: v[n] for n, f in PARAMETER_FIELDS.items()})
 
 
 def _wheel(p, s):
@@ -682,7 +681,7 @@ print("survived")
 def test_physics_static_hands_off():
     """Column held: the wheel ends at the column angle, the torsion-bar and
     column torques are zero (hands-off: nothing holds the wheel)."""
-    m = SteeringIntegrator(SteeringParameters())
+    m = SteeringIntegrator(shipped_steering())
     y0 = 0.2
     for _ in range(3):
         m.advance(y0, 0.0, 20.0)
@@ -698,7 +697,7 @@ def test_physics_static_hands_on_with_eps():
     (k_t + k_h); the driver's torque T_t = -k_h theta_sw holds the wheel
     and the column gets (1 + G) T_t: the assist multiplies the driver's
     effort."""
-    p = SteeringParameters(eps_gain=1.5, hand_stiffness=30.0, hand_damping=0.2)
+    p = shipped_steering(eps_gain=1.5, hand_stiffness=30.0, hand_damping=0.2)
     kt, kh, th_c = p.torsion_bar, 30.0, 0.1
     th_w = kt * th_c / (kt + kh)
     m = SteeringIntegrator(p)
@@ -713,7 +712,7 @@ def test_physics_static_hands_on_with_eps():
 def test_whole_column_static_hands_on_with_eps():
     """The whole-column reference (rack-driven), rack held: its DC gain
     equals the closed-form 2x2 statics; the rack force is g (1 + G) T_t."""
-    p = SteeringParameters(eps_gain=1.5, hand_stiffness=30.0, hand_damping=0.2)
+    p = shipped_steering(eps_gain=1.5, hand_stiffness=30.0, hand_damping=0.2)
     g, a, kt, ki, kh = gear_ratio(p), 2.5, p.torsion_bar, p.intermediate_shaft, 30.0
     y0 = 1e-3
     # k_i (g y - th_c) + a k_t (th_w - th_c) = 0;  k_t (th_w - th_c) + k_h th_w = 0
@@ -735,7 +734,7 @@ def test_whole_column_static_hands_on_with_eps():
                                          "rack_behind_axle": False}])
 def test_state_space_matches_closed_form_frf(params):
     """The whole column (the reference) vs its closed-form 2-DOF FRF."""
-    p = SteeringParameters(**params)
+    p = shipped_steering(**params)
     ss = state_space(p)
     f = np.array([0.5, 3.0, 8.6, 20.0, 60.0, 104.0, 300.0])
     H = frequency_response(p, f)
@@ -757,7 +756,7 @@ def test_upper_state_space_matches_closed_form_frf(params):
     """The upper column vs the closed-form 1-DOF response (a 2x2 solve
     against a ratio of polynomials: 1e-10 relative is round-off, also at
     the 7 Hz wheel resonance)."""
-    p = SteeringParameters(**params)
+    p = shipped_steering(**params)
     ss = upper_state_space(p)
     assert ss.outputs == tuple(OUT) and ss.inputs == ("column_angle", "column_rate")
     f = np.array([0.5, 3.0, 7.1, 8.6, 20.0, 60.0, 300.0])
@@ -775,11 +774,11 @@ def test_state_space_feedthrough_structure():
     """Whole column: only F_rack sees the rack directly.  Upper column: the
     nonzeros of D are exactly FEEDTHROUGH_STRUCTURE (the column angle
     through the torsion bar; the rate never), which the FMU declares."""
-    ss = state_space()
+    ss = state_space(shipped_steering())
     assert ss.inputs == ("rack_y", "rack_vy")
     assert np.array_equal(ss.D[1:] != 0, np.zeros((4, 2), bool))
     assert np.all(ss.D[0] != 0)
-    up = upper_state_space(SteeringParameters(eps_gain=1.0, hand_stiffness=5.0))
+    up = upper_state_space(shipped_steering(eps_gain=1.0, hand_stiffness=5.0))
     for i, name in enumerate(up.outputs):
         assert [up.inputs[j] for j in np.flatnonzero(up.D[i])] == FEEDTHROUGH_STRUCTURE[name]
     inst = Steering(instance_name="t")
@@ -790,9 +789,9 @@ def test_state_space_feedthrough_structure():
 def test_exact_foh_step_split_invariance():
     """For a column moving linearly, one step of h equals any split."""
     y0, v0, h = 0.1, 5.0, 2e-3
-    one = SteeringIntegrator()
+    one = SteeringIntegrator(shipped_steering())
     one.advance(y0, v0, h)
-    split = SteeringIntegrator()
+    split = SteeringIntegrator(shipped_steering())
     split.advance(y0, v0, 0.7e-3)
     split.advance(y0 + v0 * 0.7e-3, v0, 1.3e-3)
     np.testing.assert_allclose(split.x, one.x, rtol=1e-11, atol=1e-15 * np.abs(one.x).max())
@@ -800,8 +799,8 @@ def test_exact_foh_step_split_invariance():
 
 def test_rack_force_independent_of_rack_side_sign():
     f = [2.0, 15.0, 40.0]
-    a = frequency_response(SteeringParameters(rack_behind_axle=True), f)
-    b = frequency_response(SteeringParameters(rack_behind_axle=False), f)
+    a = frequency_response(shipped_steering(rack_behind_axle=True), f)
+    b = frequency_response(shipped_steering(rack_behind_axle=False), f)
     np.testing.assert_allclose(a["F_rack"], b["F_rack"], rtol=1e-14)
     np.testing.assert_allclose(a["steering_torque"], -b["steering_torque"], rtol=1e-14)
 
@@ -810,7 +809,7 @@ def test_rack_force_independent_of_rack_side_sign():
                                  {"rack_damping": -1.0}, {"torsion_bar": float("nan")}])
 def test_physics_rejects_non_physical_parameters(bad):
     with pytest.raises(SteeringParameterError, match=next(iter(bad))):
-        SteeringParameters(**bad)
+        shipped_steering(**bad)
 
 
 
@@ -819,7 +818,7 @@ def test_physics_rejects_non_physical_parameters(bad):
 def test_steering_keys_split_between_the_two_fmus():
     """The data set's [steering] keys are split without overlap between this
     FMU (upper column) and the Suspension (the gear below the torsion bar);
-    the physics' own defaults (SteeringParameters()) are the FMU's start
+    the physics' own defaults (shipped_steering()) are the FMU's start
     values."""
     from fmus.suspension.interface import GEAR_FIELDS
     from fmus.suspension.vehicle import SCHEMA
@@ -828,9 +827,6 @@ def test_steering_keys_split_between_the_two_fmus():
     assert keys <= set(PARAMETER_FIELDS) | set(GEAR_FIELDS)
     assert not set(PARAMETER_FIELDS) & set(GEAR_FIELDS)
     assert keys & set(PARAMETER_FIELDS) <= set(table)
-    defaults = SteeringParameters()
-    for name, field in PARAMETER_FIELDS.items():
-        assert table[name].start == getattr(defaults, field), name
     assert "steering.rack_behind_axle" not in table
 
 

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from fmu_helpers import shipped_gear, shipped_steering
 from scipy.optimize import linear_sum_assignment
 
 from fmus.steering import steering as st
@@ -42,15 +43,12 @@ def _gear_of(p):
 
 
 # ------------------------------------------------------------ parameters
-def test_defaults_equal_the_whole_column_reference():
-    """The gear's defaults are the shipped data set, the same values the
-    whole-column reference (SteeringParameters) uses for these fields, and
-    the signed gear ratio is the reference's."""
-    p = st.SteeringParameters()
-    assert _gear_of(p) == GearParameters()
+def test_gear_ratio_is_the_whole_column_reference():
+    """The signed gear ratio is the whole-column reference's, and its
+    closed form sigma 2 pi / c."""
     for behind in (True, False):
-        g = gear_ratio(GearParameters(rack_behind_axle=behind, c_factor=0.05))
-        assert g == st.gear_ratio(st.SteeringParameters(rack_behind_axle=behind, c_factor=0.05))
+        g = gear_ratio(shipped_gear(rack_behind_axle=behind, c_factor=0.05))
+        assert g == st.gear_ratio(shipped_steering(rack_behind_axle=behind, c_factor=0.05))
         # theta_p = g y; rack behind the axle: a left turn moves it to -y.
         assert g == pytest.approx((-1.0 if behind else 1.0) * 2 * math.pi / 0.05, rel=1e-15)
 
@@ -61,22 +59,22 @@ def test_positive_fields_reject_zero_and_negative(name, value):
     with pytest.raises(GearParameterError,
                        match=rf"steering-gear parameter {name} = {value!r} is out of range: "
                              r"allowed \(0, inf\)"):
-        GearParameters(**{name: value})
+        shipped_gear(**{name: value})
 
 
 @pytest.mark.parametrize("name", ["column_damping", "rack_damping"])
 def test_damping_fields_allow_zero_reject_negative(name):
-    assert getattr(GearParameters(**{name: 0.0}), name) == 0.0
+    assert getattr(shipped_gear(**{name: 0.0}), name) == 0.0
     with pytest.raises(GearParameterError,
                        match=rf"steering-gear parameter {name} = -0.5 is out of range: "
                              r"allowed \[0, inf\)"):
-        GearParameters(**{name: -0.5})
+        shipped_gear(**{name: -0.5})
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), "2000", None])
 def test_non_finite_or_non_numbers_rejected(value):
     with pytest.raises(GearParameterError, match=r"intermediate_shaft = .* is not a finite number"):
-        GearParameters(intermediate_shaft=value)
+        shipped_gear(intermediate_shaft=value)
 
 
 def test_rack_motion_with_feedthrough_is_refused():
@@ -86,7 +84,7 @@ def test_rack_motion_with_feedthrough_is_refused():
     ss = _fake_eq13()
     ss.D[ss.outputs.index("rack_vy"), 0] = 1.0
     with pytest.raises(GearParameterError, match="feedthrough"):
-        with_steering_gear(ss)
+        with_steering_gear(ss, shipped_gear())
 
 
 # ------------------------------------------------------------ the rows
@@ -121,7 +119,7 @@ def test_gear_rows_equal_hand_computed_equations(behind):
 
     (each term a different number, so a wrong sign or a swapped entry
     shows)."""
-    p = GearParameters(column_inertia=0.02, intermediate_shaft=1800.0, c_factor=0.06,
+    p = shipped_gear(column_inertia=0.02, intermediate_shaft=1800.0, c_factor=0.06,
                        column_damping=0.3, rack_damping=8000.0, rack_behind_axle=behind)
     ss = with_steering_gear(_fake_eq13(), p)
     assert ss.states == ["y", "v", "theta_c", "d(theta_c)/dt"]
@@ -148,8 +146,8 @@ def test_gear_ratio_sign_leaves_the_rack_force_law():
     """F_rack as a function of the rack motion and the column contains g
     only through g^2 (rack terms) and g (column terms): flipping the rack
     side flips the column's share only."""
-    a = with_steering_gear(_fake_eq13(), GearParameters(rack_behind_axle=True))
-    b = with_steering_gear(_fake_eq13(), GearParameters(rack_behind_axle=False))
+    a = with_steering_gear(_fake_eq13(), shipped_gear(rack_behind_axle=True))
+    b = with_steering_gear(_fake_eq13(), shipped_gear(rack_behind_axle=False))
     fa, fb = a.C[a.outputs.index("F_rack")], b.C[b.outputs.index("F_rack")]
     np.testing.assert_array_equal(fa[:2], fb[:2])
     np.testing.assert_array_equal(fa[2:], -fb[2:])
@@ -184,7 +182,6 @@ def _whole_loop(sus, p):
     closed through rack_y, rack_vy -> column and F_rack -> Eq. 13.  States
     [x, theta_c, theta_sw, theta_c', theta_sw']."""
     full = st.state_space(p)
-    k = sus.A.shape[0]
     ir = sus.inputs.index("F_rack")
     rack = np.vstack([sus.C[sus.outputs.index("rack_y")], sus.C[sus.outputs.index("rack_vy")]])
     iF = full.outputs.index("F_rack")
@@ -219,7 +216,7 @@ def test_two_halves_equal_the_whole_column(eq13, params):
     non-normal matrix spanning 0.08 to 1e4 1/s: 1e-9 relative (measured
     4e-11).  Frequency responses: solves with (s I - A) whose condition
     reaches ~1e8 at low frequency: 1e-8 relative (measured 6e-13)."""
-    p = st.SteeringParameters(**params)
+    p = shipped_steering(**params)
     A1, B1, tq1, toe1, n = _split_loop(eq13, p)
     A2, B2, tq2, toe2 = _whole_loop(eq13, p)
     # split [x, th_c, om_c, th_sw, om_sw] -> whole [x, th_c, th_sw, om_c, om_sw]
@@ -254,7 +251,7 @@ def test_steering_torque_of_the_split_equals_the_closed_form_column(eq13):
     the lower-column angle the split loop produces equals the whole
     column's closed-form response (:func:`steering.frequency_response`,
     per unit rack travel) times the rack travel of the same loop."""
-    p = st.SteeringParameters(**VARIANT)
+    p = shipped_steering(**VARIANT)
     A1, B1, tq1, _, n = _split_loop(eq13, p)
     aug = with_steering_gear(eq13, _gear_of(p))
     c_y = np.concatenate([aug.C[aug.outputs.index("rack_y")], np.zeros(2)])

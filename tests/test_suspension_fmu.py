@@ -88,15 +88,13 @@ def test_model_description_units_and_dependencies(fmu):
 
 
 def test_gear_defaults():
-    """The gear physics' own defaults (GearParameters()) are the FMU's start
-    values, and the rack side's default is the shipped geometry (tie-rod
-    outer behind the wheel centre)."""
+    """The rack side's default is the shipped geometry (tie-rod outer
+    behind the wheel centre)."""
     veh = default_vehicle()
     table = {v.name: v for v in VARIABLES}
     hp = veh["hardpoints"]
     assert table["steering.rack_behind_axle"].start == (hp["tie_rod_outer_m"][0]
                                                         < hp["wheel_centre_m"][0])
-    assert _gear() == GearParameters()
 
 
 def _run(fmu, h, n, inputs, params=None):

@@ -175,8 +175,13 @@ class SteeringParameterError(ValueError):
 
 @dataclass(frozen=True)
 class SteeringParameters:
-    """Steering-column parameters (SI units; defaults: the shipped vehicle
-    data set, ``[steering]`` of ``default_vehicle.toml``, hands-off).
+    """Steering-column parameters (SI units): a vehicle's ``[steering]``
+    values (e.g. the FMUs' parameter start values, which are the shipped
+    data set); no vehicle value has a default here, so none is copied.
+    The gear fields (column inertia to rack side) are used only by the
+    whole-column reference (:func:`state_space`, :func:`frequency_response`)
+    and may be left None for the upper column; the driver's hands default
+    to hands-off.
 
     Attributes
     ----------
@@ -206,28 +211,31 @@ class SteeringParameters:
         axle, the shipped geometry); False: towards +y.
     """
 
-    wheel_inertia: float = 0.05
-    column_inertia: float = 0.01
-    torsion_bar: float = 100.0
-    intermediate_shaft: float = 2000.0
-    c_factor: float = 0.055
-    wheel_damping: float = 0.05
-    column_damping: float = 0.05
-    rack_damping: float = 9000.0
-    eps_gain: float = 0.0
+    wheel_inertia: float
+    torsion_bar: float
+    wheel_damping: float
+    eps_gain: float
+    column_inertia: float | None = None
+    intermediate_shaft: float | None = None
+    c_factor: float | None = None
+    column_damping: float | None = None
+    rack_damping: float | None = None
+    rack_behind_axle: bool | None = None
     hand_stiffness: float = 0.0
     hand_damping: float = 0.0
     hand_inertia: float = 0.0
-    rack_behind_axle: bool = True
 
     _POSITIVE = ("wheel_inertia", "column_inertia", "torsion_bar", "intermediate_shaft",
                  "c_factor")
+    #: The fields of the steering gear below the torsion bar.
+    GEAR = ("column_inertia", "intermediate_shaft", "c_factor", "column_damping",
+            "rack_damping", "rack_behind_axle")
 
     def __post_init__(self):
         for f in fields(self):
-            if f.name == "rack_behind_axle":
-                continue
             x = getattr(self, f.name)
+            if f.name == "rack_behind_axle" or (x is None and f.name in self.GEAR):
+                continue
             if not (isinstance(x, (int, float)) and math.isfinite(x)):
                 raise SteeringParameterError(f"steering parameter {f.name} = {x!r} is not a "
                                              "finite number")
@@ -253,19 +261,28 @@ class StateSpace:
     outputs: tuple
 
 
+def _whole(p: SteeringParameters) -> SteeringParameters:
+    missing = [f for f in p.GEAR if getattr(p, f) is None]
+    if missing:
+        raise SteeringParameterError("the whole-column model needs the steering-gear "
+                                     f"parameters {', '.join(missing)}")
+    return p
+
+
 def gear_ratio(p: SteeringParameters) -> float:
     """Signed pinion angle per rack displacement g = sigma 2 pi / c [rad/m]."""
+    p = _whole(p)
     return (-1.0 if p.rack_behind_axle else 1.0) * 2.0 * math.pi / p.c_factor
 
 
-def state_space(p: SteeringParameters | None = None) -> StateSpace:
+def state_space(p: SteeringParameters) -> StateSpace:
     """The continuous state space of the whole column driven by the rack
     (the reference for the two halves; see the module docstring).
 
     Parameters
     ----------
-    p : SteeringParameters, optional
-        Default: the shipped data set, hands-off.
+    p : SteeringParameters
+        With the gear fields.
 
     Returns
     -------
@@ -274,7 +291,6 @@ def state_space(p: SteeringParameters | None = None) -> StateSpace:
         :data:`FULL_STATES`, inputs ``rack_y`` [m], ``rack_vy`` [m/s];
         outputs :data:`FULL_OUTPUTS`.
     """
-    p = SteeringParameters() if p is None else p
     g = gear_ratio(p)
     ki, kt, cc = p.intermediate_shaft, p.torsion_bar, p.column_damping
     jc, jw = p.column_inertia, p.wheel_inertia + p.hand_inertia
@@ -300,7 +316,7 @@ def state_space(p: SteeringParameters | None = None) -> StateSpace:
     return StateSpace(A, B, C, D, FULL_STATES, FULL_INPUTS, FULL_OUTPUTS)
 
 
-def upper_state_space(p: SteeringParameters | None = None) -> StateSpace:
+def upper_state_space(p: SteeringParameters) -> StateSpace:
     """The upper column above the torsion bar, driven by the lower-column
     angle: the Steering FMU's model.
 
@@ -316,7 +332,6 @@ def upper_state_space(p: SteeringParameters | None = None) -> StateSpace:
         :data:`STATES`, inputs :data:`INPUTS` (``column_angle`` [rad],
         ``column_rate`` [rad/s]).
     """
-    p = SteeringParameters() if p is None else p
     kt, a = p.torsion_bar, 1.0 + p.eps_gain
     jw = p.wheel_inertia + p.hand_inertia
     cw, kh = p.wheel_damping + p.hand_damping, p.hand_stiffness
@@ -338,7 +353,7 @@ def upper_state_space(p: SteeringParameters | None = None) -> StateSpace:
                       tuple(n for n, _, _ in OUTPUTS))
 
 
-def frequency_response(p: SteeringParameters | None, f_hz) -> dict:
+def frequency_response(p: SteeringParameters, f_hz) -> dict:
     r"""Analytic frequency response per unit rack displacement, from the
     2-DOF equations in closed form (independent of :func:`state_space`).
 
@@ -352,8 +367,8 @@ def frequency_response(p: SteeringParameters | None, f_hz) -> dict:
 
     Parameters
     ----------
-    p : SteeringParameters or None
-        None: the defaults.
+    p : SteeringParameters
+        With the gear fields.
     f_hz : float or array_like
         Frequencies [Hz].
 
@@ -365,7 +380,6 @@ def frequency_response(p: SteeringParameters | None, f_hz) -> dict:
         ``steering_wheel_rate`` [rad/s/m], ``steering_wheel_acceleration``
         [rad/s^2/m].
     """
-    p = SteeringParameters() if p is None else p
     s = 2j * np.pi * np.asarray(f_hz, dtype=float)
     g = gear_ratio(p)
     a = 1.0 + p.eps_gain
@@ -400,7 +414,7 @@ class SteeringIntegrator:
 
     Parameters
     ----------
-    p : SteeringParameters, optional
+    p : SteeringParameters
 
     Attributes
     ----------
@@ -409,8 +423,8 @@ class SteeringIntegrator:
         State ``[theta_sw, dtheta_sw]`` (starts at rest, straight ahead).
     """
 
-    def __init__(self, p: SteeringParameters | None = None):
-        self.p = SteeringParameters() if p is None else p
+    def __init__(self, p: SteeringParameters):
+        self.p = p
         self.ss = upper_state_space(self.p)
         self.x = np.zeros(len(STATES))
         self._cache = {}

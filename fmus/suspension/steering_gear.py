@@ -62,8 +62,9 @@ class GearParameterError(ValueError):
 
 @dataclass(frozen=True)
 class GearParameters:
-    """Steering gear below the torsion bar (SI units; defaults: the shipped
-    vehicle data set, ``[steering]`` of ``default_vehicle.toml``).
+    """Steering gear below the torsion bar (SI units): a vehicle's
+    ``[steering]`` values (e.g. the Suspension FMU's parameter start values,
+    which are the shipped data set).
 
     Attributes
     ----------
@@ -81,12 +82,14 @@ class GearParameters:
         True: a left turn moves the rack towards -y (the shipped geometry).
     """
 
-    column_inertia: float = 0.01
-    intermediate_shaft: float = 2000.0
-    c_factor: float = 0.055
-    column_damping: float = 0.05
-    rack_damping: float = 9000.0
-    rack_behind_axle: bool = True
+    # No defaults: the values are a vehicle's (the Suspension FMU's
+    # parameter start values, which are the shipped data set).
+    column_inertia: float
+    intermediate_shaft: float
+    c_factor: float
+    column_damping: float
+    rack_damping: float
+    rack_behind_axle: bool
 
     _POSITIVE = ("column_inertia", "intermediate_shaft", "c_factor")
 
@@ -112,7 +115,7 @@ def gear_ratio(p: GearParameters) -> float:
     return (-1.0 if p.rack_behind_axle else 1.0) * 2.0 * math.pi / p.c_factor
 
 
-def with_steering_gear(ss: StateSpaceModel, p: GearParameters | None = None) -> StateSpaceModel:
+def with_steering_gear(ss: StateSpaceModel, p: GearParameters) -> StateSpaceModel:
     """The Eq. 13 model with the steering gear on its rack.
 
     Parameters
@@ -120,7 +123,7 @@ def with_steering_gear(ss: StateSpaceModel, p: GearParameters | None = None) -> 
     ss : StateSpaceModel
         Eq. 13 state space with an ``F_rack`` input [N] and ``rack_y`` [m],
         ``rack_vy`` [m/s] outputs without feedthrough.
-    p : GearParameters, optional
+    p : GearParameters
 
     Returns
     -------
@@ -129,7 +132,6 @@ def with_steering_gear(ss: StateSpaceModel, p: GearParameters | None = None) -> 
         with ``F_rack`` replaced by :data:`GEAR_INPUTS`; outputs
         ``ss.outputs`` + :data:`GEAR_OUTPUTS`.
     """
-    p = GearParameters() if p is None else p
     ir = ss.inputs.index("F_rack")
     cy = ss.C[ss.outputs.index("rack_y")]
     cv = ss.C[ss.outputs.index("rack_vy")]
