@@ -35,15 +35,16 @@ import math
 
 import numpy as np
 
+# The same trust limit as the transfer paths' modal evaluation (its
+# round-off grows with the eigenvector condition number).
+from orchestrator.analysis.transfer import MAX_EIGVEC_COND
+
 __all__ = ["ContributionError", "modal_terms", "modal_contributions",
            "unbalance_contributions", "DIRECT"]
 
 #: Name of the direct-feedthrough (``D``) term in the contribution tables.
 DIRECT = "direct"
 
-#: Above this eigenvector condition number the modal expansion is not
-#: trusted (its round-off grows with the condition number).
-MAX_EIGVEC_COND = 1e8
 
 
 class ContributionError(ValueError):

@@ -73,7 +73,7 @@ def parse_speeds(items):
             raise CliError(f"--speeds {item!r}: allowed numbers > 0 km/h or "
                            "START:STOP:STEP") from None
         for x in nums:
-            if not (x == x and not math.isinf(x) and x > 0):
+            if not (math.isfinite(x) and x > 0):
                 raise CliError(f"--speeds {item!r}: allowed finite speeds > 0 km/h")
         if any(x > MAX_SPEED_KMH for x in nums[:2]):  # speeds, not the STEP
             raise CliError(f"--speeds {item!r}: allowed speeds > 0 and <= "

@@ -72,24 +72,20 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
-def _finite(x):
-    return x == x and not math.isinf(x)
-
-
 def check_args(args):
     v = args.speed_kmh
-    if not (_finite(v) and 0 < v <= MAX_SPEED_KMH):
+    if not (math.isfinite(v) and 0 < v <= MAX_SPEED_KMH):
         raise CliError(f"--speed-kmh {v!r}: allowed a finite speed > 0 and <= "
                        f"{MAX_SPEED_KMH:g} km/h")
     if args.points > MAX_POINTS:
         raise CliError(f"--points {args.points}: allowed 1 .. {MAX_POINTS}")
-    if not (_finite(args.fmin) and args.fmin >= 0):
+    if not (math.isfinite(args.fmin) and args.fmin >= 0):
         raise CliError(f"--fmin {args.fmin!r}: allowed a finite frequency >= 0 Hz")
-    if not (_finite(args.fmax) and args.fmin < args.fmax <= MAX_FREQUENCY_HZ):
+    if not (math.isfinite(args.fmax) and args.fmin < args.fmax <= MAX_FREQUENCY_HZ):
         raise CliError(f"--fmax {args.fmax!r}: allowed a finite frequency > --fmin "
                        f"({args.fmin!r} Hz) and <= {MAX_FREQUENCY_HZ:g} Hz")
     lo, hi = args.band
-    if not (_finite(lo) and _finite(hi) and 0 <= lo < hi <= MAX_FREQUENCY_HZ):
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi <= MAX_FREQUENCY_HZ):
         raise CliError(f"--band {lo!r} {hi!r}: allowed 0 <= low < high <= "
                        f"{MAX_FREQUENCY_HZ:g} Hz")
 
