@@ -22,16 +22,20 @@ from fmpy.logging import addLoggerProxy
 class Session:
     """One instantiated FMU with name-based access and captured log lines."""
 
-    def __init__(self, path, instance_name="instance", unzip_dir=None):
+    def __init__(self, path, instance_name="instance", unzip_dir=None, logging_on=True):
         self.md = fmpy.read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.var = {v.name: v for v in self.md.modelVariables}
         self._own_dir = unzip_dir is None
         self.dir = unzip_dir or fmpy.extract(str(path), tempfile.mkdtemp(prefix="fmu_"))
-        self.messages = []
+        self.messages = []  # message texts
+        self.records = []  # (status, category, message text)
 
         def logger(component, instance, status, category, message):
-            self.messages.append(message.decode(errors="replace"))
+            text = message.decode(errors="replace")
+            self.messages.append(text)
+            self.records.append((status, category.decode(errors="replace") if category else "",
+                                 text))
 
         # Our own callbacks (kept alive on self) so tests can read the log.
         cb = fmi2CallbackFunctions()
@@ -43,7 +47,7 @@ class Session:
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=instance_name)
-        self.fmu.instantiate(loggingOn=True, callbacks=cb)
+        self.fmu.instantiate(loggingOn=logging_on, callbacks=cb)
 
     def init(self, params=None, start=0.0):
         self.fmu.setupExperiment(startTime=start)

@@ -18,21 +18,10 @@ from __future__ import annotations
 
 import gc
 import math
-from ctypes import byref
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import (
-    FMU2Slave,
-    addLoggerProxy,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
-from fmpy.fmi2 import calloc as _calloc
-from fmpy.fmi2 import free as _free
+from fmu_helpers import Session
 
 from fmus.framework.build import build_fmu
 from fmus.framework.variables import FmuInputError
@@ -47,39 +36,19 @@ def pure_paths(tmp_path_factory):
     return {m: build_fmu(m, out, native_loader=False) for m in MODELS}
 
 
-class Unit:
-    """One FMPy instance with its log messages collected."""
+class Unit(Session):
+    """One FMPy instance, logging off, with its log records collected."""
 
     def __init__(self, path, name):
-        self.md = read_model_description(str(path))
-        self.messages = []
-
-        def log(env, inst, status, category, message):
-            self.messages.append((status, category.decode(), message.decode()))
-
-        self.cb = fmi2CallbackFunctions()
-        self.cb.logger = fmi2CallbackLoggerTYPE(log)
-        self.cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
-        self.cb.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
-        addLoggerProxy(byref(self.cb))
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(path)),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=name)
-        self.fmu.instantiate(callbacks=self.cb, loggingOn=False)
-        self.vars = {v.name: v for v in self.md.modelVariables}
+        super().__init__(path, name, logging_on=False)
+        self.vars = self.var
 
     def vrs(self, causality=None, kind="Real"):
         return [v.valueReference for v in self.md.modelVariables
                 if v.type == kind and (causality is None or v.causality == causality)]
 
     def start(self):
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-
-    def close(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+        self.init()
 
 
 def _bits(x):
@@ -212,17 +181,17 @@ def test_range_error_in_c_same_message(fmu_paths):
         var = _tire_var("speed")
         rng = np.random.default_rng(11)
         for i, bad in enumerate(_rejected_values(rng)):
-            u.messages.clear()
+            u.records.clear()
             with pytest.raises(Exception, match="status 3"):
                 u.fmu.setReal([z, speed, x_wc], [1e-3 * i, bad, 1.0])
-            assert u.messages == [(3, "logStatusError",
+            assert u.records == [(3, "logStatusError",
                                    _expected_message(var, bad, "tire_range"))], bad
             assert u.fmu.getReal([z, speed, x_wc]) == [1e-3 * i, 30.0, 0.0]
         # an input with an infinite range rejects only non-finite values
-        u.messages.clear()
+        u.records.clear()
         with pytest.raises(Exception, match="status 3"):
             u.fmu.setReal([z], [math.nan])
-        assert u.messages == [(3, "logStatusError",
+        assert u.records == [(3, "logStatusError",
                                _expected_message(_tire_var("z_road"), math.nan, "tire_range"))]
         u.fmu.doStep(0.0, 1e-3)  # the instance is usable afterwards
     finally:
